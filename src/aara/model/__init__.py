@@ -1,6 +1,6 @@
 """The AARA model Θ (SPEC §1): arrays in, reaction-states out."""
 
-from aara.model.params import Params
 from aara.model.aara import AARA, Unit
+from aara.model.params import Params
 
 __all__ = ["AARA", "Params", "Unit"]

@@ -161,7 +161,9 @@ class WorldInfo:
     """Static facts about a world, for records and for checks."""
 
     name: str
-    units: dict[str, list[str]] = field(default_factory=lambda: {k: list(v) for k, v in UNITS.items()})
+    units: dict[str, list[str]] = field(
+        default_factory=lambda: {k: list(v) for k, v in UNITS.items()}
+    )
     dt: float = DT
     versions: dict[str, str] = field(default_factory=dict)
 

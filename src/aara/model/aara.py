@@ -1,0 +1,286 @@
+"""One AARA model Θ: units with named reaction-states sharing one perception vector.
+
+The model knows nothing of simulators, images or tutors: a perception vector p and the
+NPs go in, one reaction-state name per unit comes out. The equations are in
+:mod:`aara.model.equations`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from aara.model import equations as eq
+from aara.model.batch import BatchAARA, UnitSpec, _check_unit_interval
+from aara.model.params import Params
+
+
+class Unit:
+    """A read-only, live view of one interaction unit Ξ_i of a model.
+
+    Attributes
+    ----------
+    name : str
+    reactions : tuple of str
+        r_i, the unit's reaction-state names.
+    weights : (P, |r_i|) array
+        W_i (read-only view).
+    offsets : (|r_i|,) array
+        b_i, the fixed offsets.
+    activations : (|r_i|,) array
+        a_i after the last step (Eq. 3).
+    lability : float
+        l_i after the last step (Eq. 2).
+    state : str
+        c_i, the current reaction-state.
+    state_index : int
+        Its index in ``reactions``.
+    switch_update : int
+        Update (1..K) of the last step at which the unit switched, 0 if it did not.
+    """
+
+    def __init__(self, batch: BatchAARA, name: str, row: int = 0) -> None:
+        self._b = batch
+        self._row = row
+        self.name = name
+        self._i = batch.unit_index(name)
+        self._seg = batch.segments[self._i]
+        self.reactions: tuple[str, ...] = batch.units[name]
+
+    def _ro(self, arr: np.ndarray) -> np.ndarray:
+        v = arr.view()
+        v.flags.writeable = False
+        return v
+
+    @property
+    def weights(self) -> np.ndarray:
+        return self._ro(self._b.W[self._row, self._seg.start : self._seg.stop, :].T)
+
+    @property
+    def offsets(self) -> np.ndarray:
+        return self._ro(self._b.b[self._row, self._seg.start : self._seg.stop])
+
+    @property
+    def activations(self) -> np.ndarray:
+        return self._ro(self._b.a[self._row, self._seg.start : self._seg.stop])
+
+    @property
+    def lability(self) -> float:
+        return float(self._b.l[self._row, self._i])
+
+    @property
+    def state_index(self) -> int:
+        return int(self._b.c[self._row, self._i])
+
+    @property
+    def state(self) -> str:
+        return self.reactions[self.state_index]
+
+    @property
+    def switch_update(self) -> int:
+        return int(self._b.switch_update[self._row, self._i])
+
+    def __repr__(self) -> str:
+        return f"Unit({self.name!r}, state={self.state!r}, lability={self.lability:.3f})"
+
+
+class AARA:
+    """The articulated abstraction-reaction accumulator Θ (SPEC §1).
+
+    Parameters
+    ----------
+    n_abstractions : int
+        P, the length of the perception vector (390 in the paper).
+    units : mapping
+        ``{unit name: [reaction-state names]}``; the paper's ΘD is
+        ``{"arm": ["POS1", "POS2", "POS5", "POS6"], "hand": ["open", "closed"]}``.
+    params : Params, optional
+        μ, λ, α, K and the rule; default :meth:`Params.paper`.
+    seed : int, optional
+        Seed of the offsets b ~ U(−0.5, 0.5). None draws a fresh one (see :attr:`seed`).
+    offsets : mapping, optional
+        ``{unit: [b_1, ..., b_|r|]}`` sets b explicitly (then ``seed`` is only recorded).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> model = AARA(390, {"arm": ["POS1", "POS2", "POS5", "POS6"],
+    ...                    "hand": ["open", "closed"]}, seed=0)
+    >>> p = np.zeros(390); p[[124, 125, 136, 137]] = 0.6
+    >>> sorted(model.step(p, {"arm": -0.5}))
+    ['arm', 'hand']
+    """
+
+    def __init__(
+        self,
+        n_abstractions: int,
+        units: UnitSpec,
+        params: Params | None = None,
+        seed: int | None = None,
+        offsets: Mapping[str, Sequence[float]] | None = None,
+    ) -> None:
+        if params is not None and not isinstance(params, Params):
+            raise ValueError(f"params must be a Params, got {params!r}")
+        self._batch = BatchAARA(
+            1, n_abstractions, units, params=params, seeds=seed, offsets=offsets
+        )
+        self._units = {name: Unit(self._batch, name) for name in self._batch.units}
+
+    @classmethod
+    def _from_batch(cls, batch: BatchAARA) -> AARA:
+        if batch.n_models != 1:
+            raise ValueError(f"an AARA holds one model; the file holds {batch.n_models}")
+        self = object.__new__(cls)
+        self._batch = batch
+        self._units = {name: Unit(batch, name) for name in batch.units}
+        return self
+
+    # ------------------------------------------------------------------ info
+    @property
+    def params(self) -> Params:
+        return self._batch.params(0)
+
+    @property
+    def seed(self) -> int:
+        return self._batch.seeds[0]
+
+    @property
+    def n_abstractions(self) -> int:
+        return self._batch.n_abstractions
+
+    @property
+    def units(self) -> dict[str, tuple[str, ...]]:
+        """``{unit name: reaction-state names}``."""
+        return dict(self._batch.units)
+
+    @property
+    def t(self) -> int:
+        """Logged time-steps done (each is K model updates)."""
+        return self._batch.t
+
+    def unit(self, name: str) -> Unit:
+        """The live read-only view of one unit (weights, offsets, activations, ...)."""
+        try:
+            return self._units[name]
+        except KeyError:
+            raise ValueError(f"unknown unit {name!r}; units are {list(self._units)}") from None
+
+    @property
+    def states(self) -> dict[str, str]:
+        """``{unit: current reaction-state}``."""
+        return {name: u.state for name, u in self._units.items()}
+
+    # ------------------------------------------------------------------ stepping
+    def step(
+        self, p: Any, nps: Mapping[str, float] | None = None, *, reference: bool = False
+    ) -> dict[str, str]:
+        """One logged time-step: K model updates with p held constant.
+
+        Parameters
+        ----------
+        p : (P,) array_like
+            The abstractions, values in [0, 1].
+        nps : mapping, optional
+            ``{unit: n}`` normativity perturbations (the paper's n ∈ {−0.5, 0, +0.5};
+            any finite number is accepted), applied at the first of the K updates to the
+            weights of the reaction in force before this step's selection (Eq. 4).
+        reference : bool
+            Run the plain K-update loop instead of the closed form (for checks).
+
+        Returns
+        -------
+        dict
+            ``{unit: reaction-state name}`` after the step.
+
+        Raises
+        ------
+        ValueError
+            p of the wrong length, NaN, inf or outside [0, 1]; an unknown unit; a
+            non-finite NP. The model is then left exactly as it was.
+        """
+        arr, todo = self._check_input(p, nps)
+        if reference:
+            self._batch.step(arr[None, :], dict(todo), reference=True)
+            return self.states
+        return self._fast_step(arr, todo)
+
+    def _check_input(
+        self, p: Any, nps: Mapping[str, float] | None
+    ) -> tuple[np.ndarray, list[tuple[str, float]]]:
+        """Validate p and the NPs before anything changes; returns p and the non-zero NPs."""
+        P = self._batch.n_abstractions
+        try:
+            arr = np.asarray(p, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError("p must be an array of numbers") from None
+        if arr.shape != (P,):
+            raise ValueError(f"p must be a vector of length {P}, got shape {arr.shape}")
+        _check_unit_interval(arr, "p")
+        todo: list[tuple[str, float]] = []
+        if nps:
+            if not isinstance(nps, Mapping):
+                raise ValueError("nps must be a mapping {unit name: n}")
+            for name, value in nps.items():
+                self._batch.unit_index(name)
+                try:
+                    n = float(value)
+                except (TypeError, ValueError):
+                    raise ValueError(
+                        f"NP for unit {name!r} must be a number, got {value!r}"
+                    ) from None
+                if not math.isfinite(n):
+                    raise ValueError(f"NP for unit {name!r} is not finite: {value!r}")
+                if n != 0.0:
+                    todo.append((name, n))
+        return arr, todo
+
+    def _fast_step(self, arr: np.ndarray, todo: list[tuple[str, float]]) -> dict[str, str]:
+        """:func:`equations.closed_form_updates` for B = 1 without numpy's per-call cost.
+
+        Bit-identical to the batched closed form (tested).
+        """
+        bt = self._batch
+        W = bt.W[0]
+        for name, n in todo:  # Eq. 4
+            i = bt.unit_index(name)
+            z = bt.segments[i].start + int(bt.c[0, i])
+            if bt._multiplicative:
+                W[z, :] += n * arr
+            else:
+                W[z, :] += np.where(arr >= bt.alpha[0], n, 0.0)
+        a = bt.b[0] + W @ arr  # Eq. 3
+        bt.a = a[None, :]
+        al = a.tolist()
+        mu, lam, k = float(bt.mu[0]), float(bt.lam[0]), int(bt.k[0])
+        c_row, l_row, s_row = bt.c[0], bt.l[0], bt.switch_update[0]
+        out = {}
+        for i, (name, seg) in enumerate(zip(bt.units, bt.segments, strict=True)):  # Eqs. 2, 1
+            ci, li, si = eq.closed_form_unit(
+                float(l_row[i]), al[seg.start : seg.stop], int(c_row[i]), mu, lam, k
+            )
+            c_row[i], l_row[i], s_row[i] = ci, li, si
+            out[name] = bt.units[name][ci]
+        bt.t += 1
+        return out
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path: str | Path) -> Path:
+        """Write the learned state to ``path`` atomically; see :mod:`aara.model.persist`."""
+        return self._batch.save(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> AARA:
+        """Read a model written by :meth:`save`; clear errors for bad files."""
+        return cls._from_batch(BatchAARA.load(path))
+
+    def copy(self) -> AARA:
+        """An independent copy."""
+        return AARA._from_batch(self._batch.copy())
+
+    def __repr__(self) -> str:
+        units = ", ".join(f"{u.name}={u.state}" for u in self._units.values())
+        return f"AARA(P={self.n_abstractions}, t={self.t}, {units}, {self.params})"
