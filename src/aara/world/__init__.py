@@ -1,0 +1,64 @@
+"""The worlds the model acts in: the embodiment interface and its implementations.
+
+- :mod:`aara.world.base`: the interface (:class:`~aara.world.base.Embodiment`) any
+  world implements, simulator or real robot, and what it exchanges.
+- :mod:`aara.world.mujoco_world`: the simulated iCub at the table (MuJoCo, the official
+  iCub model): :class:`~aara.world.mujoco_world.MujocoTabletop`, the default world.
+- :mod:`aara.world.situations`: what the eye sees in each situation of the tutor's table.
+
+Importing this package does not import MuJoCo. It sets ``MUJOCO_GL=egl`` (headless
+rendering, with :func:`os.environ.setdefault`, so a value you set wins) because MuJoCo
+chooses its OpenGL back end once, when it is first imported: import :mod:`aara.world`
+before anything imports ``mujoco``, or set ``MUJOCO_GL`` yourself.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from aara.world.base import (
+    ARM_POSTURES,
+    BALLS,
+    DT,
+    HAND_STATES,
+    PLACES,
+    UNITS,
+    WHERE,
+    ArmState,
+    BallState,
+    Embodiment,
+    HandState,
+    Observation,
+    SceneState,
+    TutorAction,
+    WorldInfo,
+)
+
+__all__ = [
+    "ARM_POSTURES",
+    "BALLS",
+    "DT",
+    "HAND_STATES",
+    "PLACES",
+    "UNITS",
+    "WHERE",
+    "ArmState",
+    "BallState",
+    "Embodiment",
+    "HandState",
+    "MujocoTabletop",
+    "Observation",
+    "SceneState",
+    "TutorAction",
+    "WorldInfo",
+]
+
+
+def __getattr__(name: str):
+    if name == "MujocoTabletop":  # imported on first use: it loads MuJoCo
+        from aara.world.mujoco_world import MujocoTabletop
+
+        return MujocoTabletop
+    raise AttributeError(f"module 'aara.world' has no attribute {name!r}")
