@@ -46,8 +46,10 @@ def per_step_seconds(fn, n_steps: int, repeats: int) -> float:
 
 def bench_single(quick: bool) -> dict[str, float]:
     ps = scene_like_inputs(512)
-    nps = [{"arm": -0.5} if i % 10 == 0 else ({"hand": 0.5} if i % 17 == 0 else None)
-           for i in range(512)]  # fmt: skip
+    nps = [
+        {"arm": -0.5} if i % 10 == 0 else ({"hand": 0.5} if i % 17 == 0 else None)
+        for i in range(512)
+    ]
 
     def run(reference: bool):
         model = AARA(390, UNITS, params=Params.paper(), seed=0)
@@ -100,8 +102,10 @@ def main() -> None:
 
     s = bench_single(args.quick)
     print("Paper configuration: P = 390, units 4 + 2, K = 100 (medians)")
-    print(f"  closed form : {s['closed_us']:8.2f} us/step  ({1e6 / s['closed_us']:10.0f} steps/s)"
-          f"   target <= 20 us")  # fmt: skip
+    print(
+        f"  closed form : {s['closed_us']:8.2f} us/step  ({1e6 / s['closed_us']:10.0f} steps/s)"
+        f"   target <= 20 us"
+    )
     print(f"  K-update loop: {s['loop_us']:8.2f} us/step  ({1e6 / s['loop_us']:10.0f} steps/s)")
     print(f"  ratio        : {s['ratio']:8.1f}x                          target >= 50x")
     print()
@@ -109,8 +113,10 @@ def main() -> None:
     print(f"  {'B':>6} {'step ms':>9} {'model-steps/s':>14} {'copy ms':>9} {'step/copy':>10}")
     for B in (1, 100, 10_000):
         r = bench_batch(B, args.quick)
-        print(f"  {B:>6} {r['step_ms']:9.3f} {r['model_steps_per_s']:14.0f} "
-              f"{r['copy_ms']:9.3f} {r['ratio_to_copy']:10.2f}")  # fmt: skip
+        print(
+            f"  {B:>6} {r['step_ms']:9.3f} {r['model_steps_per_s']:14.0f} "
+            f"{r['copy_ms']:9.3f} {r['ratio_to_copy']:10.2f}"
+        )
     print("  (copy = np.copyto of the weights' bytes; target step/copy <= 2 at B = 10000)")
 
 

@@ -15,9 +15,14 @@ def snapshot(model: AARA | BatchAARA) -> dict[str, object]:
     """Everything of a model's state, copied, for before/after comparisons."""
     b = model._batch if isinstance(model, AARA) else model
     return {
-        "W": b.W.copy(), "b": b.b.copy(), "l": b.l.copy(), "c": b.c.copy(), "a": b.a.copy(),
-        "s": b.switch_update.copy(), "t": b.t,
-    }  # fmt: skip
+        "W": b.W.copy(),
+        "b": b.b.copy(),
+        "l": b.l.copy(),
+        "c": b.c.copy(),
+        "a": b.a.copy(),
+        "s": b.switch_update.copy(),
+        "t": b.t,
+    }
 
 
 def assert_same_state(x: dict[str, object], y: dict[str, object]) -> None:
@@ -66,9 +71,14 @@ def step_sequences(draw: st.DrawFn, n_abs: int, units: dict, n_steps: tuple[int,
     out = []
     for _ in range(draw(st.integers(*n_steps))):
         p = np.array(
-            draw(st.lists(st.floats(0.0, 1.0) | st.sampled_from([0.0, 0.3, 1.0]),
-                          min_size=n_abs, max_size=n_abs))
-        )  # fmt: skip
+            draw(
+                st.lists(
+                    st.floats(0.0, 1.0) | st.sampled_from([0.0, 0.3, 1.0]),
+                    min_size=n_abs,
+                    max_size=n_abs,
+                )
+            )
+        )
         chosen = draw(st.lists(st.sampled_from(sorted(units)), unique=True, max_size=len(units)))
         nps = {u: draw(NP_VALUES) for u in chosen}
         out.append((p, nps))

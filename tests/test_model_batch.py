@@ -22,15 +22,26 @@ def batch_cases(draw: st.DrawFn):
     plist = [Params(**{**q.to_dict(), "rule": rule}) for q in plist]
     seeds = draw(st.lists(st.integers(0, 2**32), min_size=B, max_size=B))
     n_steps = draw(st.integers(1, 25))
-    ps = draw(st.lists(
-        st.lists(st.lists(st.floats(0, 1), min_size=n_abs, max_size=n_abs), min_size=B, max_size=B),
-        min_size=n_steps, max_size=n_steps))  # fmt: skip
+    ps = draw(
+        st.lists(
+            st.lists(
+                st.lists(st.floats(0, 1), min_size=n_abs, max_size=n_abs), min_size=B, max_size=B
+            ),
+            min_size=n_steps,
+            max_size=n_steps,
+        )
+    )
     nps = []
     for _ in range(n_steps):
         step = {}
         for u in draw(st.lists(st.sampled_from(sorted(units)), unique=True)):
-            step[u] = np.array(draw(st.lists(st.sampled_from([-0.5, 0.0, 0.5]) | st.floats(-2, 2),
-                                             min_size=B, max_size=B)))  # fmt: skip
+            step[u] = np.array(
+                draw(
+                    st.lists(
+                        st.sampled_from([-0.5, 0.0, 0.5]) | st.floats(-2, 2), min_size=B, max_size=B
+                    )
+                )
+            )
         nps.append(step)
     return units, n_abs, plist, seeds, np.array(ps), nps
 
@@ -59,8 +70,12 @@ def test_batch_equals_separate_models(case) -> None:
 def test_seed_of_batch_model_i_is_seed_plus_i() -> None:
     batch = BatchAARA(3, 390, PAPER_UNITS, seeds=7)
     for i in range(3):
-        np.testing.assert_array_equal(batch.b[i], np.concatenate(
-            [AARA(390, PAPER_UNITS, seed=7 + i).unit(u).offsets for u in PAPER_UNITS]))  # fmt: skip
+        np.testing.assert_array_equal(
+            batch.b[i],
+            np.concatenate(
+                [AARA(390, PAPER_UNITS, seed=7 + i).unit(u).offsets for u in PAPER_UNITS]
+            ),
+        )
 
 
 def test_batch_rejects_mixed_rules_and_bad_shapes() -> None:

@@ -196,9 +196,19 @@ class BatchAARA:
         n = self._check_nps(nps)
         fn = eq.reference_updates if reference else eq.closed_form_updates
         res = fn(
-            self.W, self.b, self.l, self.c, p, n, self.segments,
-            self.mu, self.lam, self.alpha, self.k, self._multiplicative,
-        )  # fmt: skip
+            self.W,
+            self.b,
+            self.l,
+            self.c,
+            p,
+            n,
+            self.segments,
+            self.mu,
+            self.lam,
+            self.alpha,
+            self.k,
+            self._multiplicative,
+        )
         self.a = res.a
         self.switch_update = res.switch_update
         self.t += 1

@@ -41,8 +41,18 @@ if TYPE_CHECKING:
 FORMAT = "aara-model"
 VERSION = 1
 
-_ARRAYS = ("weights", "offsets", "activations", "lability", "state", "switch", "mu", "lam",
-           "alpha", "k")  # fmt: skip
+_ARRAYS = (
+    "weights",
+    "offsets",
+    "activations",
+    "lability",
+    "state",
+    "switch",
+    "mu",
+    "lam",
+    "alpha",
+    "k",
+)
 
 
 class ModelFileError(ValueError):
@@ -145,11 +155,21 @@ def load_batch(path: str | Path) -> BatchAARA:
         raise ModelFileError(f"{path}: inconsistent header: {exc}") from None
     sizes = [len(s) for s in units.values()]
     expect = {
-        "offsets": (B, R), "activations": (B, R), "lability": (B, N), "state": (B, N),
-        "switch": (B, N), "mu": (B,), "lam": (B,), "alpha": (B,), "k": (B,),
-    }  # fmt: skip
-    problems = [f"{k} has shape {arr[k].shape}, expected {v}" for k, v in expect.items()
-                if arr[k].shape != v]  # fmt: skip
+        "offsets": (B, R),
+        "activations": (B, R),
+        "lability": (B, N),
+        "state": (B, N),
+        "switch": (B, N),
+        "mu": (B,),
+        "lam": (B,),
+        "alpha": (B,),
+        "k": (B,),
+    }
+    problems = [
+        f"{k} has shape {arr[k].shape}, expected {v}"
+        for k, v in expect.items()
+        if arr[k].shape != v
+    ]
     if sum(sizes) != R:
         problems.append(f"units have {sum(sizes)} reaction-states but weights have {R}")
     if len(seeds) != B:
@@ -168,10 +188,15 @@ def load_batch(path: str | Path) -> BatchAARA:
 
     try:
         plist = [
-            Params(mu=float(arr["mu"][i]), lam=float(arr["lam"][i]),
-                   alpha=float(arr["alpha"][i]), k=int(arr["k"][i]), rule=rule)
+            Params(
+                mu=float(arr["mu"][i]),
+                lam=float(arr["lam"][i]),
+                alpha=float(arr["alpha"][i]),
+                k=int(arr["k"][i]),
+                rule=rule,
+            )
             for i in range(B)
-        ]  # fmt: skip
+        ]
     except ValueError as exc:
         raise ModelFileError(f"{path}: invalid parameters: {exc}") from None
 

@@ -1,0 +1,290 @@
+"""The ``aara`` command line.
+
+Subcommands::
+
+    aara demo        re-run the paper's experiment on the simulated iCub (one seed)
+    aara run         many seeds in parallel, then the aggregate of their figures
+    aara plot        redraw Figure 5 from a run folder
+    aara explain     why a run needed the NPs it needed (situations, overlaps)
+    aara situations  what the robot's eye sees in each situation (visibility check)
+    aara pictures    the scene and eye-view images for the README
+    aara teach       teach the robot yourself, in the browser
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from aara import __version__
+
+DESCRIPTION = """\
+AARA: the articulated abstraction-reaction accumulator of Larcombe, Morse & Cangelosi
+(2011) on a simulated iCub. A tutor's "good"/"bad" signals (normativity perturbations,
+NPs) teach the robot to react to what it sees, one task after another.
+"""
+
+EPILOG = """\
+examples:
+  aara demo                        the paper's run, seed 0, into runs/demo-seed0
+  aara demo --seed 3 --out runs/s3
+  aara run --seeds 0-9 --jobs 2    ten seeds, then median/min/max of each figure
+  aara plot runs/demo-seed0        redraw its Figure 5
+  aara explain runs/demo-seed0     which situations needed NPs, and why
+  aara teach                       open the teaching page (http://127.0.0.1:8000)
+"""
+
+
+def _paper_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--world",
+        choices=("mujoco", "abstract"),
+        default="mujoco",
+        help="mujoco: the simulated iCub (default); abstract: a symbolic stand-in "
+        "of the same table, for fast studies",
+    )
+    p.add_argument(
+        "--max-trials",
+        type=int,
+        default=25,
+        metavar="N",
+        help="cap on trials per visit; a visit that reaches it is recorded as not "
+        "learned and the run goes on (default 25)",
+    )
+    p.add_argument(
+        "--protocol",
+        default="paper",
+        help="'paper' (E1 E2 E1 E2 E3 E1 E2 E3, then E4) or a list like E1,E2",
+    )
+    p.add_argument(
+        "--rule",
+        choices=("threshold", "multiplicative"),
+        default="threshold",
+        help="Eq. 4 as printed, or the paper's footnote 6 (default threshold)",
+    )
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        default=60_000,
+        metavar="N",
+        help="safety cap on the run's time-steps (default 60000)",
+    )
+
+
+def _build_kwargs(args: argparse.Namespace) -> dict:
+    from aara.experiment.protocol import Protocol
+    from aara.model import Params
+
+    if args.max_trials < 4 and args.protocol == "paper":
+        raise SystemExit("--max-trials must be >= 4 (visits end after 4 NP-free trials)")
+    try:
+        protocol = Protocol.parse(
+            args.protocol, max_trials=args.max_trials, leave_after=min(4, args.max_trials)
+        )
+    except ValueError as exc:
+        raise SystemExit(f"--protocol: {exc}") from None
+    return {
+        "world": args.world,
+        "params": Params(rule=args.rule),
+        "protocol": protocol,
+        "max_steps": args.max_steps,
+    }
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from aara.experiment.run import run_experiment
+
+    out = Path(args.out) if args.out else _fresh(Path(f"runs/demo-seed{args.seed}"))
+    print(f"Re-running the paper's experiment on the {args.world} world, seed {args.seed}")
+    print(f"  run folder: {out}")
+    try:
+        summary = run_experiment(
+            out, seed=args.seed, progress=True, overwrite=args.overwrite, **_build_kwargs(args)
+        )
+    except FileExistsError as exc:
+        print(f"error: {exc} (or pass --overwrite)", file=sys.stderr)
+        return 2
+    print()
+    print(visit_table(summary))
+    print()
+    print(f"Figure 5: {out / 'figure5.png'}")
+    print(f"Record:   {out}  (aara explain {out}: which situations needed NPs and why)")
+    return 0
+
+
+def _fresh(path: Path) -> Path:
+    """``path``, or ``path-2``, ``path-3``, ... : the first that holds no run yet."""
+    candidate, i = path, 1
+    while (candidate / "config.json").exists():
+        i += 1
+        candidate = path.with_name(f"{path.name}-{i}")
+    return candidate
+
+
+def visit_table(summary: dict) -> str:
+    """The visits of a run beside the paper's figures."""
+    lines = [
+        f"{'visit':<7}{'env':<5}{'phase':<6}{'steps':>7}{'trials':>8}{'NP-free':>9}"
+        f"{'NP+':>6}{'NP-':>6}{'resets':>8}  learned"
+    ]
+    for i, v in enumerate(summary["visits"], 1):
+        lines.append(
+            f"{i:<7}{v['env'] + '#' + str(v['occurrence']):<5}{v['phase']:<6}{v['steps']:>7}"
+            f"{v['trials']:>8}{v['np_free_trials']:>9}{v['np_positive']:>6}{v['np_negative']:>6}"
+            f"{v['trials_reset']:>8}  {'yes' if v['learned'] else 'NO'}"
+        )
+    t, p = summary["totals"], summary["paper"]
+    lines.append("")
+    lines.append(f"{'':<24}{'this run':>12}{'paper':>10}")
+    lines.append(f"{'time-steps':<24}{t['steps']:>12}{p['steps']:>10}")
+    lines.append(
+        f"{'NPs (+ / -)':<24}{t['np_total']:>5} ({t['np_positive']}/{t['np_negative']})"
+        f"{p['np_total']:>6} (7/20)"
+    )
+    lines.append(f"{'NPs on later visits':<24}{t['revisit_nps']:>12}{p['revisit_nps']:>10}")
+    lines.append(
+        f"{'associated elements':<24}{t['associated_elements']:>12}{p['associated_elements']:>10}"
+    )
+    lines.append(f"{'unteachable NPs':<24}{t['unteachable']:>12}{0:>10}")
+    lines.append(f"{'status':<24}{summary['status']:>12}")
+    return "\n".join(lines)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from aara.experiment.aggregate import format_aggregate, parse_seeds, run_seeds
+
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    print(f"{len(seeds)} seeds on the {args.world} world, {args.jobs} at a time -> {out}")
+    agg = run_seeds(out, seeds, jobs=args.jobs, overwrite=args.overwrite, **_build_kwargs(args))
+    print()
+    print(format_aggregate(agg))
+    print(f"\n{out / 'aggregate.json'}, {out / 'seeds.csv'}")
+    return 1 if agg["failures"] else 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from aara.experiment.figures import figure5
+
+    run = Path(args.run)
+    out = Path(args.out) if args.out else run / "figure5.png"
+    try:
+        figure5(run, out)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(out)
+    return 0
+
+
+def cmd_explain(args: argparse.Namespace) -> int:
+    from aara.experiment.explain import explain_run
+
+    try:
+        print(explain_run(args.run))
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"\n(also in {Path(args.run) / 'explain.json'})")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="aara",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument("--version", action="version", version=f"aara {__version__}")
+    sub = ap.add_subparsers(dest="command", metavar="command")
+
+    p = sub.add_parser(
+        "demo",
+        help="re-run the paper's experiment on the simulated iCub",
+        description="The whole protocol (E1 E2 E1 E2 E3 E1 E2 E3, then E4) with "
+        "the scripted tutor, on the simulated iCub, with a progress bar; then "
+        "the visits beside the paper's figures and Figure 5.",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seeds the world and the model (default 0)")
+    p.add_argument("--out", help="run folder (default runs/demo-seed<N>)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
+    _paper_args(p)
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser(
+        "run",
+        help="many seeds in parallel, then the aggregate",
+        description="Run the experiment for several seeds in parallel "
+        "processes (each in OUT/seed-N), then print the median, min and max of "
+        "each figure against the paper's.",
+    )
+    p.add_argument("--seeds", default="0-9", help="e.g. 0-9 or 0,3,5-7 (default 0-9)")
+    p.add_argument("--jobs", type=int, default=2, help="processes at once (default 2)")
+    p.add_argument("--out", default="runs/seeds", help="folder for the runs (default runs/seeds)")
+    p.add_argument("--overwrite", action="store_true", help="replace existing run folders")
+    _paper_args(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("plot", help="redraw Figure 5 from a run folder")
+    p.add_argument("run", help="a run folder (from aara demo, run or teach)")
+    p.add_argument("--out", help="PNG path (default RUN/figure5.png)")
+    p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser(
+        "explain",
+        help="why a run needed the NPs it needed",
+        description="For every situation: the NPs per unit and trial, the "
+        "elements active, the activation margins at each NP; the situations "
+        "whose NPs undo each other (destructive overlap) and those helped by "
+        "earlier learning (constructive). Writes RUN/explain.json.",
+    )
+    p.add_argument("run", help="a run folder")
+    p.set_defaults(func=cmd_explain)
+
+    p = sub.add_parser("situations", help="what the eye sees in each situation", add_help=False)
+    p.set_defaults(func=_forward("aara.world.situations"))
+    p = sub.add_parser("pictures", help="the scene and eye-view images", add_help=False)
+    p.set_defaults(func=_forward("aara.world.pictures"))
+    p = sub.add_parser("teach", help="teach the robot yourself, in the browser", add_help=False)
+    p.set_defaults(func=_forward("aara.teach.server"))
+    return ap
+
+
+def _forward(module: str):
+    """A subcommand whose options are parsed by ``module.main(argv)``."""
+
+    def run(args: argparse.Namespace) -> int:
+        import importlib
+
+        return int(importlib.import_module(module).main(args.rest) or 0)
+
+    return run
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = build_parser()
+    forwarded = {"situations", "pictures", "teach"}
+    if argv and argv[0] in forwarded:
+        args = ap.parse_args(argv[:1])
+        args.rest = argv[1:]
+    else:
+        args = ap.parse_args(argv)
+    if not getattr(args, "func", None):
+        ap.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("\ninterrupted; what was done so far is in the run folder", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,121 @@
+"""Figure 5 of the paper, drawn from a run record.
+
+Top: the arm's current reaction-state c_A and lability l_A; middle: the hand's c_H and
+l_H; bottom: the activity of every abstraction element ever associated (>= α when an NP
+was applied). NPs are up (+0.5) and down (−0.5) triangles; environment visits are bands.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from aara.experiment.records import RunRecord, load_run
+from aara.perception import element_name
+
+ENV_COLOURS = {"E1": "#e8f1fb", "E2": "#fdf0e2", "E3": "#eaf6ea"}
+
+
+def figure5(record: RunRecord | str | Path, path: str | Path | None = None, dpi: int = 130):
+    """Draw Figure 5 from a run record; save it to ``path`` if given. Returns the figure."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rec = record if isinstance(record, RunRecord) else load_run(record)
+    df = rec.steps
+    if len(df) == 0:
+        raise ValueError(f"{rec.folder} has no time-steps recorded yet")
+    t = df["t"].to_numpy()
+    units = rec.units
+    assoc = sorted({k for e in rec.nps() for k in e.get("elements", [])})
+
+    fig, axes = plt.subplots(
+        len(units) + 1,
+        1,
+        figsize=(13, 2.1 * len(units) + 3.2),
+        sharex=True,
+        gridspec_kw={"height_ratios": [1] * len(units) + [1.7]},
+    )
+    _env_bands(axes, df)
+    for ax, (unit, states) in zip(axes[:-1], units.items(), strict=False):
+        ci = df[f"ci_{unit}"].to_numpy()
+        ax.step(t, ci + 1, where="post", color="black", lw=1.0, label=f"c ({unit})")
+        ax.set_yticks(range(1, len(states) + 1), [f"{i + 1}: {s}" for i, s in enumerate(states)])
+        ax.set_ylim(0.5, len(states) + 0.5)
+        ax.set_ylabel(f"c ({unit})")
+        lab = ax.twinx()
+        lab.plot(t, df[f"l_{unit}"].to_numpy(), color="tab:red", lw=0.8, alpha=0.8)
+        lab.set_ylim(0, 1.05)
+        lab.set_ylabel(f"l ({unit})", color="tab:red")
+        n = df[f"n_{unit}"].to_numpy()
+        for sign, marker, colour in ((1, "^", "tab:green"), (-1, "v", "tab:red")):
+            sel = np.sign(n) == sign
+            if sel.any():
+                ax.scatter(
+                    t[sel],
+                    ci[sel] + 1,
+                    marker=marker,
+                    s=36,
+                    color=colour,
+                    edgecolor="black",
+                    linewidth=0.4,
+                    zorder=5,
+                )
+    ax = axes[-1]
+    if assoc:
+        dense = rec.abstractions()[:, assoc].T
+        ax.imshow(
+            dense,
+            aspect="auto",
+            interpolation="nearest",
+            cmap="Greys",
+            vmin=0,
+            vmax=1,
+            extent=(t[0] - 0.5, t[-1] + 0.5, len(assoc) - 0.5, -0.5),
+        )
+        step = max(1, len(assoc) // 30)
+        ticks = list(range(0, len(assoc), step))
+        ax.set_yticks(ticks, [element_name(assoc[i]) for i in ticks], fontsize=7)
+    ax.set_ylabel(f"associated elements ({len(assoc)})")
+    ax.set_xlabel("time-step (0.1 s)")
+    s = rec.summary.get("totals", {})
+    title = (
+        f"AARA on {rec.config.get('world', '?')} — seed {rec.config.get('seed', '?')}: "
+        f"{s.get('steps', len(df))} steps, NPs {s.get('np_total', '?')} "
+        f"(+{s.get('np_positive', '?')} / −{s.get('np_negative', '?')}), "
+        f"{len(assoc)} associated elements   [paper: 5070 steps, 27 NPs (+7 / −20), 27]"
+    )
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=dpi)
+        plt.close(fig)
+    return fig
+
+
+def _env_bands(axes, df) -> None:
+    visits = df.groupby("visit", sort=True).agg(
+        start=("t", "min"),
+        end=("t", "max"),
+        env=("env", "first"),
+        occurrence=("occurrence", "first"),
+    )
+    for i, row in visits.iterrows():
+        colour = ENV_COLOURS.get(row["env"], "#f0f0f0")
+        for ax in axes:
+            ax.axvspan(row["start"] - 0.5, row["end"] + 0.5, color=colour, lw=0, zorder=0)
+        axes[0].text(
+            (row["start"] + row["end"]) / 2,
+            1.02,
+            f"{row['env']}",
+            transform=axes[0].get_xaxis_transform(),
+            ha="center",
+            va="bottom",
+            fontsize=7,
+        )
+        if i:
+            for ax in axes:
+                ax.axvline(row["start"] - 0.5, color="grey", lw=0.4, zorder=1)

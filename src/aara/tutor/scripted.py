@@ -1,0 +1,280 @@
+"""The scripted tutor: SPEC §4's table and timing, behaving like the paper's person.
+
+Timing rules (robot time; :class:`TutorTiming`):
+
+* **Patience.** A settled unit is judged only when the whole scene has been still (no
+  unit moving, no ball rolling) for ``patience`` (1 s), counted afresh after anything
+  moves and after the unit's last NP — judging at once punishes reactions the robot was
+  about to make, and the robot needs time to react to an NP (the paper's tutor: "nothing
+  appeared to change, so another was applied").
+* **Judging a reaction as it starts.** The moment a unit starts a reaction that is wrong
+  in the situation *as it was when the reaction started*, it gets −0.5 (a hand opening
+  mid-carry is punished as it opens, while the ball is still held).
+* **Reward.** A unit corrected in this occurrence of the situation that then *starts*
+  the appropriate reaction gets +0.5, once, at once (the right reaction often ends the
+  situation, so a reward that waits for settling is never given).
+* **Flailing.** A unit that changes its reaction ``flail_changes`` times within
+  ``flail_window`` without settling, unprompted (no NP to it meanwhile), and is now on a
+  wrong reaction, gets −0.5.
+* **Refractory time.** No NP to a unit within ``refractory`` of its last NP.
+
+Trials: each environment's trial runs from its start layout to its goal (the ball at rest
+at POS3/POS4); the tutor then lays out the next trial. A trial with no progress for
+``stuck`` (a dropped ball at rest, a stuck arm) is reset and recorded as such; it is not
+an NP-free trial. A unit whose NPs cannot act (the loop reports ``unteachable``) gets no
+more NPs in that situation.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from aara.tutor.base import NP_MAGNITUDE, Feedback, Tutor
+from aara.tutor.situations import Situation, classify, start_layout
+from aara.world.base import DT, SceneState, TutorAction
+
+UNITS = ("arm", "hand")
+
+
+@dataclass(frozen=True)
+class TutorTiming:
+    """The scripted tutor's timing, in seconds of robot time (see the module docstring).
+
+    These are the tutor's, not the model's: SPEC §4 allows tuning them (documented).
+    """
+
+    patience: float = 1.0
+    refractory: float = 0.2
+    flail_window: float = 4.0
+    flail_changes: int = 4
+    act_delay: float = 0.5  # a person's pause before moving a ball
+    done_delay: float = 1.0  # the ball at rest at its goal this long: trial done
+    stuck: float = 60.0  # no progress this long: the trial is reset
+
+    def __post_init__(self) -> None:
+        for name, value in asdict(self).items():
+            if not (isinstance(value, int | float) and value >= 0):
+                raise ValueError(f"TutorTiming.{name} must be a number >= 0, got {value!r}")
+        if self.flail_changes < 2:
+            raise ValueError("TutorTiming.flail_changes must be >= 2")
+
+    def steps(self, seconds: float) -> int:
+        return round(seconds / DT)
+
+
+def layout_actions(scene: SceneState, layout: dict[str, str | None]) -> list[TutorAction]:
+    """The tutor's actions that turn the balls of ``scene`` into ``layout``."""
+    removes, puts = [], []
+    for ball, want in layout.items():
+        where = scene.balls[ball].where
+        if want is None:
+            if where != "out":
+                removes.append(TutorAction("remove", ball))
+        elif where != want:
+            if where != "out":
+                removes.append(TutorAction("remove", ball))
+            puts.append(TutorAction("put", ball, want))
+    return removes + puts
+
+
+class ScriptedTutor(Tutor):
+    """SPEC §4's tutor as a program (see the module docstring).
+
+    Parameters
+    ----------
+    timing : TutorTiming, optional
+    magnitude : float
+        |n| of its NPs (the paper's 0.5).
+    """
+
+    def __init__(self, timing: TutorTiming | None = None, magnitude: float = NP_MAGNITUDE) -> None:
+        self.timing = timing or TutorTiming()
+        if not magnitude > 0:
+            raise ValueError(f"magnitude must be > 0, got {magnitude!r}")
+        self.magnitude = float(magnitude)
+        self.env: str | None = None
+        self._t = 0
+
+    # ------------------------------------------------------------------ visits
+    def begin_visit(self, env: str, scene: SceneState) -> list[TutorAction]:
+        classify(env, scene)  # validates env
+        self.env = env
+        self._t = self._step_of(scene)
+        self._prev_scene: SceneState | None = scene
+        self._prev_sit: Situation | None = classify(env, scene)
+        self._last_motion = self._t
+        self._sit_since = self._t
+        self._last_np = {u: -(10**9) for u in UNITS}
+        self._corrected = {u: False for u in UNITS}
+        self._silenced: dict[str, str] = {}
+        self._changes = {u: deque() for u in UNITS}
+        self._trial = 0
+        self._new_trial()
+        return layout_actions(scene, start_layout(env))
+
+    def _new_trial(self) -> None:
+        self._trial += 1
+        self._trial_start = self._t
+        self._trial_np = {"np_positive": 0, "np_negative": 0}
+        self._phase = -1
+        self._progress_t = self._t
+        self._trial_ended = False
+
+    # ------------------------------------------------------------------ watching
+    def watch(self, scene: SceneState) -> Feedback:
+        if self.env is None:
+            raise RuntimeError("begin_visit() first")
+        tm = self.timing
+        t = self._t = self._step_of(scene)
+        sit = classify(self.env, scene)
+        fb = Feedback(situation=sit.name, appropriate={u: sit.appropriate(u) for u in UNITS})
+        prev_scene, prev_sit = self._prev_scene, self._prev_sit
+        if prev_sit is None or sit.name != prev_sit.name:
+            self._sit_since = t
+            self._corrected = {u: False for u in UNITS}
+            self._silenced = {}
+        if not scene.still:
+            self._last_motion = t
+        if sit.phase > self._phase:
+            self._phase, self._progress_t = sit.phase, t
+
+        # ---- reactions that start now, judged in the situation as it was
+        if prev_scene is not None:
+            context = prev_sit or sit
+            for unit in UNITS:
+                started = self._target(scene, unit)
+                if started == self._target(prev_scene, unit):
+                    continue
+                self._last_motion = t
+                self._note_change(unit, t)
+                want = context.appropriate(unit)
+                if want is None:
+                    continue
+                if started == want:
+                    if self._corrected[unit]:
+                        self._np(fb, unit, +1, "reward: started the right reaction", context, scene)
+                else:
+                    self._np(fb, unit, -1, "started a wrong reaction", context, scene)
+
+        # ---- flailing: unprompted changes back and forth, the unit never settling
+        for unit in UNITS:
+            ch = self._changes[unit]
+            while ch and t - ch[0] > tm.steps(tm.flail_window):
+                ch.popleft()
+            settled = scene.arm.settled if unit == "arm" else scene.hand.state != "moving"
+            want = sit.appropriate(unit)
+            wrong = want is not None and self._target(scene, unit) != want
+            if len(ch) >= tm.flail_changes and not settled and wrong:
+                self._np(fb, unit, -1, "flailing", sit, scene)
+
+        # ---- settled reactions, after the patience time (counted afresh after anything
+        # moves, and after the unit's last NP: the robot gets time to react to it)
+        if scene.still:
+            for unit in UNITS:
+                waited = t - max(self._last_motion, self._last_np[unit])
+                want = sit.appropriate(unit)
+                if waited >= tm.steps(tm.patience) and want is not None:
+                    if self._target(scene, unit) != want:
+                        self._np(fb, unit, -1, "settled on a wrong reaction", sit, scene)
+
+        # ---- trials and the balls
+        at_rest = all(b.where != "rolling" for b in scene.balls.values())
+        since = t - self._sit_since
+        acted = False
+        if sit.done and not self._trial_ended and at_rest and since >= tm.steps(tm.done_delay):
+            fb.events.append(self._end_trial("done"))
+        elif self._trial_ended:
+            if sit.setup and at_rest:
+                fb.actions.extend(sit.setup)
+                acted = True
+                self._new_trial()
+        elif sit.phase < 0 and at_rest and since >= tm.steps(tm.act_delay):
+            fb.events.append(self._end_trial("reset", "off the task: " + sit.name))
+            fb.actions.extend(layout_actions(scene, start_layout(self.env)))
+            acted = True
+            self._new_trial()
+        elif t - self._progress_t >= tm.steps(tm.stuck) and at_rest:
+            fb.events.append(self._end_trial("reset", f"no progress in {tm.stuck:g} s"))
+            fb.actions.extend(layout_actions(scene, start_layout(self.env)))
+            acted = True
+            self._new_trial()
+        elif sit.setup and at_rest and since >= tm.steps(tm.act_delay) and not sit.done:
+            fb.actions.extend(sit.setup)
+            acted = True
+
+        if acted:
+            self._last_motion = t
+        self._prev_scene, self._prev_sit = scene, sit
+        return fb
+
+    def look(self, scene: SceneState) -> None:
+        if self.env is None:
+            return
+        sit = classify(self.env, scene)
+        if self._prev_sit is None or sit.name != self._prev_sit.name:
+            self._sit_since = self._t
+            self._corrected = {u: False for u in UNITS}
+            self._silenced = {}
+        self._prev_scene, self._prev_sit = scene, sit
+
+    def unteachable(self, unit: str, elements: list[int]) -> None:
+        if self._prev_sit is not None:
+            self._silenced[unit] = self._prev_sit.name
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _step_of(scene: SceneState) -> int:
+        return round(scene.time / DT)
+
+    @staticmethod
+    def _target(scene: SceneState, unit: str) -> str:
+        return scene.arm.target if unit == "arm" else scene.hand.target
+
+    def _note_change(self, unit: str, t: int) -> None:
+        self._changes[unit].append(t)
+
+    def _np(
+        self, fb: Feedback, unit: str, sign: int, reason: str, sit: Situation, scene: SceneState
+    ) -> None:
+        t = self._t
+        refractory = max(1, self.timing.steps(self.timing.refractory))
+        if unit in fb.nps or t - self._last_np[unit] < refractory:
+            return
+        if self._silenced.get(unit) == sit.name:
+            return
+        n = sign * self.magnitude
+        fb.nps[unit] = n
+        self._last_np[unit] = t
+        self._changes[unit].clear()  # changes it causes are not flailing
+        self._corrected[unit] = sign < 0
+        self._trial_np["np_positive" if sign > 0 else "np_negative"] += 1
+        fb.events.append(
+            {
+                "kind": "np",
+                "unit": unit,
+                "n": n,
+                "reason": reason,
+                "situation": sit.name,
+                "state": self._target(scene, unit),
+                "appropriate": sit.appropriate(unit),
+                "trial": self._trial,
+            }
+        )
+
+    def _end_trial(self, outcome: str, why: str = "") -> dict[str, Any]:
+        self._trial_ended = True
+        npos, nneg = self._trial_np["np_positive"], self._trial_np["np_negative"]
+        return {
+            "kind": "trial_end",
+            "env": self.env,
+            "trial": self._trial,
+            "outcome": outcome,
+            "why": why,
+            "start": self._trial_start,
+            "end": self._t,
+            "np_positive": npos,
+            "np_negative": nneg,
+            "np_free": outcome == "done" and npos + nneg == 0,
+        }
