@@ -14,8 +14,9 @@ Layout of the vector ``p`` (0-based):
 Any RGB ``uint8`` frame of shape (H, W, 3) is accepted, from the simulator or a real
 camera: the 16 x 12 grid adapts to the frame's size (cells of ``H/12`` x ``W/16`` px,
 rounded to whole pixels). The thresholds of a colour are expressed without division on
-integers, so the whole image is classified in a few vectorised passes (well under 1 ms
-for 320 x 240 on one core; see ``benchmarks/bench_world.py``).
+integers, so the whole image is classified in a few vectorised passes, and the cells are
+counted by two small matrix products (about 0.4 ms for 320 x 240; see
+``benchmarks/bench_world.py``).
 
 Perception only produces fractions; the threshold α that decides which elements an NP
 changes is the model's parameter (``aara.model.Params``), not used here.
@@ -213,47 +214,47 @@ class Perception:
     def masks(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Boolean (H, W) masks of the green and the blue pixels."""
         img = _check_image(image)
-        rgb = img.astype(np.int16)
-        chans = (rgb[..., 0], rgb[..., 1], rgb[..., 2])
-        mx = np.maximum(np.maximum(chans[0], chans[1]), chans[2])
-        mn = np.minimum(np.minimum(chans[0], chans[1]), chans[2])
+        planes = np.ascontiguousarray(img.transpose(2, 0, 1), dtype=np.int16)  # (3, H, W)
+        mx = np.maximum(np.maximum(planes[0], planes[1]), planes[2])
+        mn = np.minimum(np.minimum(planes[0], planes[1]), planes[2])
         delta = mx - mn
         out = []
         for hue, (ch, lo, hi) in zip((self.green, self.blue), self._sectors, strict=True):
             _, _, a, b = _SECTORS[ch]
-            # hue inside the sector of channel ch: (c_a - c_b) / delta in [lo, hi]
-            diff = chans[a] - chans[b]
-            m = chans[ch] == mx
+            m = planes[ch] == mx
             # saturation delta / mx >= s_min (in hundredths), value mx >= v_min
             m &= delta * 100 >= np.int16(round(hue.s_min * 100)) * mx
             m &= mx >= round(hue.v_min * 255)
-            # hue in [lo, hi] (in 64ths of the half-sector), grey pixels excluded
-            diff64 = diff * 64
+            # hue inside the sector: (c_a - c_b) / delta in [lo, hi] (in 64ths); grey
+            # pixels (delta 0) fail the saturation test already
+            diff64 = (planes[a] - planes[b]) * 64
             m &= diff64 >= np.int16(round(lo * 64)) * delta
             m &= diff64 <= np.int16(round(hi * 64)) * delta
-            m &= delta > 0
             out.append(m)
         return out[0], out[1]
 
     def visual(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The 192 green and 192 blue elements of a frame (column-major cells)."""
         green, blue = self.masks(image)
-        h, w = green.shape
-        rows, cols, area = self._edges(h, w)
-        both = np.stack([green, blue])  # (2, H, W)
-        sums = np.add.reduceat(both, rows, axis=1, dtype=np.int32)
-        sums = np.add.reduceat(sums, cols, axis=2, dtype=np.int32)  # (2, 12, 16)
-        frac = sums / area
+        rows, cols, area = self._edges(*green.shape)
+        both = np.stack([green, blue]).astype(np.float32)  # (2, H, W)
+        frac = ((rows @ both) @ cols) / area  # cell counts (exact in float32) / cell area
         # column-major: element = col * 12 + row
         return frac[0].T.ravel(), frac[1].T.ravel()
 
     def _edges(self, h: int, w: int):
+        """Row and column indicator matrices of the grid for a frame size, cell areas."""
         key = (h, w)
         if key not in self._edges_cache:
-            rows = np.round(np.linspace(0, h, GRID_ROWS + 1)).astype(int)
-            cols = np.round(np.linspace(0, w, GRID_COLS + 1)).astype(int)
-            area = np.outer(np.diff(rows), np.diff(cols)).astype(float)
-            self._edges_cache[key] = (rows[:-1], cols[:-1], area)
+            r_edges, c_edges = cell_edges(h, w)
+            rows = np.zeros((GRID_ROWS, h), np.float32)
+            cols = np.zeros((w, GRID_COLS), np.float32)
+            for i in range(GRID_ROWS):
+                rows[i, r_edges[i]:r_edges[i + 1]] = 1.0
+            for j in range(GRID_COLS):
+                cols[c_edges[j]:c_edges[j + 1], j] = 1.0
+            area = np.outer(np.diff(r_edges), np.diff(c_edges)).astype(float)
+            self._edges_cache[key] = (rows, cols, area)
         return self._edges_cache[key]
 
 

@@ -66,6 +66,9 @@ ARM_BODIES: tuple[str, ...] = (
     "r_wrist_1",
     "r_hand",
 )
+#: Position servo gains (N·m/rad, N·m·s/rad) of the arm joints and of the hand closure.
+ARM_KP, ARM_KV = 60.0, 6.0
+HAND_KP, HAND_KV = 5.0, 0.2
 #: The locked neck (degrees): the eye's fixed gaze down at the table, to the right.
 NECK_DEG: dict[str, float] = {"neck_pitch": -35.0, "neck_roll": 0.0, "neck_yaw": -15.0}
 
@@ -88,10 +91,11 @@ BALL_COLOURS: dict[str, tuple[float, float, float, float]] = {
     "green": (0.10, 0.72, 0.16, 1.0),
     "blue": (0.10, 0.24, 0.90, 1.0),
 }
-#: Where a ball taken off the table waits (far below the floor, outside every view).
+#: Where a ball taken off the table waits: far away, above the floor (a plane collides
+#: as a half-space: a ball below it would be thrown up), outside every view.
 PARK: dict[str, tuple[float, float, float]] = {
-    "green": (2.0, 0.0, -20.0),
-    "blue": (2.0, 1.0, -20.0),
+    "green": (40.0, 0.0, 1.0),
+    "blue": (40.0, 1.0, 1.0),
 }
 
 
@@ -219,11 +223,21 @@ def _add_box(body: mujoco.MjsBody, name: str, pos, half, rgba, quat=None, collid
     return g
 
 
-def _visual_capsule(body: mujoco.MjsBody, a, b, radius: float, rgba) -> None:
+def _visual_segment(body: mujoco.MjsBody, a, b, half_w: float, half_h: float, rgba) -> None:
+    """A finger segment from ``a`` to ``b`` (along x or z of the body), as a box.
+
+    Boxes rather than capsules: software rendering draws a box several times faster.
+    """
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    axis = int(np.argmax(np.abs(b - a)))
+    half = np.full(3, half_w)
+    half[axis] = abs(b[axis] - a[axis]) / 2 + half_w * 0.6
+    half[1] = half_h
     g = body.add_geom()
-    g.type = mujoco.mjtGeom.mjGEOM_CAPSULE
-    g.fromto = np.array([*a, *b], float)
-    g.size = np.array([radius, 0.0, 0.0])
+    g.type = mujoco.mjtGeom.mjGEOM_BOX
+    g.pos = (a + b) / 2
+    g.size = half
     g.rgba = rgba
     g.contype = 0
     g.conaffinity = 0
@@ -268,7 +282,8 @@ def _add_hand(spec: mujoco.MjSpec) -> None:
         j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         j.armature = 0.002 if row == 0 else 0.0005
         for z in zs:
-            _visual_capsule(b, (0.0, 0.0, z), (-length, 0.0, z), radius, skin if row else dark)
+            _visual_segment(b, (0.0, 0.0, z), (-length, 0.0, z), radius, radius * 0.9,
+                            skin if row else dark)
         parent = b
     # thumb: at the palm's +z edge, sticking out along +z; it curls toward the palm (−y)
     parent = hand
@@ -285,7 +300,7 @@ def _add_hand(spec: mujoco.MjSpec) -> None:
         j.range = np.array([-0.05, HAND_RANGE * _COUPLED[jname] + 0.05])
         j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         j.armature = 0.0005
-        _visual_capsule(b, (0.0, 0.0, 0.0), (-0.006, 0.0, tlen[k]), 0.0078, skin)
+        _visual_segment(b, (0.0, 0.0, 0.0), (0.0, 0.0, tlen[k]), 0.0078, 0.0075, skin)
         parent = b
     for jname, coef in _COUPLED.items():
         e = spec.add_equality()
@@ -303,7 +318,11 @@ def _add_table_and_ramp(spec: mujoco.MjSpec, lay: TableLayout) -> None:
     wood = (0.62, 0.46, 0.30, 1.0)
     ramp_col = (0.86, 0.84, 0.78, 1.0)
     rail_col = (0.70, 0.55, 0.40, 1.0)
-    _add_box(world, "table", lay.table_pos, lay.table_half, wood)
+    table = _add_box(world, "table", lay.table_pos, lay.table_half, wood)
+    # some rolling resistance (a cloth on the table): a dropped ball stops on the table
+    table.condim = 6
+    table.priority = 2
+    table.friction = np.array([0.9, 0.005, 0.005])
     # table legs (visual)
     tx, ty, tz = lay.table_pos
     hx, hy, hz = lay.table_half
@@ -318,6 +337,10 @@ def _add_table_and_ramp(spec: mujoco.MjSpec, lay: TableLayout) -> None:
     floor.size = np.array([3.0, 3.0, 0.1])
     floor.pos = np.array([0.0, 0.0, lay.floor_z])
     floor.rgba = (0.42, 0.42, 0.44, 1.0)
+    # a carpet: a ball that falls off the table stops rolling soon
+    floor.condim = 6
+    floor.priority = 2
+    floor.friction = np.array([1.0, 0.02, 0.02])
 
     rot = lay.ramp_rotation()
     quat = _mat2quat(rot)
@@ -380,13 +403,13 @@ def _add_actuators(spec: mujoco.MjSpec) -> None:
         a.name = j
         a.target = j
         a.trntype = mujoco.mjtTrn.mjTRN_JOINT
-        a.set_to_position(kp=60.0, kv=6.0)
+        a.set_to_position(kp=ARM_KP, kv=ARM_KV)
         a.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
     a = spec.add_actuator()
     a.name = HAND_JOINT
     a.target = HAND_JOINT
     a.trntype = mujoco.mjtTrn.mjTRN_JOINT
-    a.set_to_position(kp=5.0, kv=0.2)
+    a.set_to_position(kp=HAND_KP, kv=HAND_KV)
 
 
 def _add_views(spec: mujoco.MjSpec, lay: TableLayout, head_pos, head_mat) -> None:
@@ -457,6 +480,10 @@ def build_spec(layout: TableLayout = DEFAULT_LAYOUT) -> mujoco.MjSpec:
     opt.timestep = 0.002
     opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    # the scene's size for the viewers (near clip = 0.01 x extent): the table, not
+    # the parked balls far away
+    spec.stat.extent = 1.0
+    spec.stat.center = np.array([-0.2, 0.05, 0.0])
     vis = spec.visual
     vis.quality.shadowsize = 0
     vis.quality.offsamples = 0

@@ -64,7 +64,9 @@ CONTACT = 0.55
 REACH = 0.025
 #: Average joint speed of a posture change (deg/s) and the bounds of its duration (s).
 ARM_SPEED = 70.0
-ARM_DURATION = (0.6, 1.5)
+ARM_DURATION = (0.9, 1.5)
+#: The shortest segment of a path through a via point (s).
+VIA_MIN_DURATION = 0.4
 #: Time of the hand's full stroke (s), and the shortest hand motion.
 HAND_STROKE = 1.0
 HAND_MIN_DURATION = 0.25
@@ -79,27 +81,34 @@ HAND_STILL = 0.05
 REST_SPEED = 0.01
 PLACE_TOL = 0.02
 #: The palm holds a ball given into it while it faces up (normal z above this) and its
-#: grasp point stays within ``PLACE_TOL`` of where it is at POS5.
+#: grasp point stays within ``PALM_TOL`` (m) of where it is at POS5.
 PALM_UP = 0.7
+PALM_TOL = 0.01
 
 
 @dataclass
 class _Segment:
+    """A quintic from (q0, v0) to (q1, v1), zero acceleration at both ends."""
+
     q0: np.ndarray
     v0: np.ndarray
     q1: np.ndarray
+    v1: np.ndarray
     t0: float
     duration: float
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         s = min(max((t - self.t0) / self.duration, 0.0), 1.0)
-        hp = s**3 * (10 - 15 * s + 6 * s * s)
-        dhp = 30 * s * s * (1 - s) ** 2
-        hv = s - 6 * s**3 + 8 * s**4 - 3 * s**5
-        dhv = 1 - 18 * s * s + 32 * s**3 - 15 * s**4
-        dq = self.q1 - self.q0
-        q = self.q0 + self.v0 * self.duration * hv + dq * hp
-        v = self.v0 * dhv + dq * dhp / self.duration
+        s2, s3 = s * s, s * s * s
+        hp = s3 * (10 - 15 * s + 6 * s2)
+        dhp = 30 * s2 * (1 - s) ** 2
+        h0 = s - 6 * s3 + 8 * s3 * s - 3 * s3 * s2
+        dh0 = 1 - 18 * s2 + 32 * s3 - 15 * s3 * s
+        h1 = -4 * s3 + 7 * s3 * s - 3 * s3 * s2
+        dh1 = -12 * s2 + 28 * s3 - 15 * s3 * s
+        T = self.duration
+        q = self.q0 + (self.q1 - self.q0) * hp + T * (self.v0 * h0 + self.v1 * h1)
+        v = (self.q1 - self.q0) * dhp / T + self.v0 * dh0 + self.v1 * dh1
         return q, v
 
     @property
@@ -108,7 +117,11 @@ class _Segment:
 
 
 class _Trajectory:
-    """A chain of quintic segments (zero speed and acceleration at each way-point)."""
+    """A chain of quintic segments through way-points, at rest at the last one.
+
+    At an intermediate way-point each joint keeps moving at the mean of the two
+    segments' average speeds when they have the same sign (else it stops there).
+    """
 
     def __init__(self, q: np.ndarray):
         self.segments: list[_Segment] = []
@@ -116,13 +129,19 @@ class _Trajectory:
 
     def plan(self, t: float, waypoints: list[np.ndarray], durations: list[float]) -> None:
         q, v = self.sample(t)
+        pts = [q, *(np.array(w, float) for w in waypoints)]
+        avg = [(pts[k + 1] - pts[k]) / durations[k] for k in range(len(durations))]
+        vias = []
+        for k in range(len(durations) - 1):
+            a, b = avg[k], avg[k + 1]
+            vias.append(np.where(a * b > 0, (a + b) / 2, 0.0))
+        speeds = [v, *vias, np.zeros_like(v)]
         self.segments = []
         t0 = t
-        for k, (qw, dur) in enumerate(zip(waypoints, durations, strict=True)):
-            self.segments.append(_Segment(q, v if k == 0 else np.zeros_like(v),
-                                          np.array(qw, float), t0, dur))
-            q, t0 = np.array(qw, float), t0 + dur
-        self.hold = q
+        for k, dur in enumerate(durations):
+            self.segments.append(_Segment(pts[k], speeds[k], pts[k + 1], speeds[k + 1], t0, dur))
+            t0 += dur
+        self.hold = pts[-1]
 
     def stop_at(self, q: np.ndarray) -> None:
         self.segments = []
@@ -435,7 +454,7 @@ class MujocoTabletop(Embodiment):
         A static mesh (the locked torso, head, legs, left arm) that has no pixel in an
         eye image of the static scene alone is hidden by the table or out of view in
         every image (the moving parts can only hide more): it goes to geom group 5,
-        drawn by :meth:`render` only. The arm's meshes get bounding spheres, tested
+        drawn by :meth:`render` only. The arm's meshes get bounding boxes, tested
         against the eye's view frustum at each image.
         """
         m = self.model
@@ -466,19 +485,17 @@ class MujocoTabletop(Embodiment):
         hidden = [g for g in static_mesh if g not in seen]
         m.geom_group[hidden] = 5
         self._static_hidden = np.array(hidden, int)
-        # bounding spheres of the arm's meshes, in their geom frames
-        centres, radii = [], []
+        # bounding boxes of the arm's meshes, in their geom frames (8 corners each)
+        corners = []
         for g in arm_mesh:
             mid = m.geom_dataid[g]
             v = m.mesh_vert[m.mesh_vertadr[mid]:m.mesh_vertadr[mid] + m.mesh_vertnum[mid]]
-            c = (v.min(0) + v.max(0)) / 2
-            centres.append(c)
-            radii.append(np.linalg.norm(v - c, axis=1).max())
+            lo, hi = v.min(0), v.max(0)
+            corners.append([[(hi if k >> i & 1 else lo)[i] for i in range(3)] for k in range(8)])
         self._arm_mesh = arm_mesh
-        self._arm_centre = np.array(centres)
-        self._arm_radius = np.array(radii)
+        self._arm_corners = np.array(corners)  # (n, 8, 3)
         cam = m.camera("eye").id
-        mujoco.mj_kinematics(m, d)
+        mujoco.mj_forward(m, d)  # camera poses come from mj_camlight
         self._cam_pos = d.cam_xpos[cam].copy()
         self._cam_mat = d.cam_xmat[cam].reshape(3, 3).copy()
         tv = np.tan(np.radians(m.cam_fovy[cam]) / 2)
@@ -489,23 +506,26 @@ class MujocoTabletop(Embodiment):
         self._cull_ready = True
 
     def _cull_arm(self) -> None:
+        """Hide the arm's meshes whose bounding box is wholly outside the eye's view."""
         if not self._cull_ready:
             self._prepare_cull()
         m, d = self.model, self.data
         g = self._arm_mesh
         mats = d.geom_xmat[g].reshape(-1, 3, 3)
-        centres = d.geom_xpos[g] + np.einsum("nij,nj->ni", mats, self._arm_centre)
-        cam = (centres - self._cam_pos) @ self._cam_mat
-        inside = (cam @ self._planes.T) >= -self._arm_radius[:, None]
-        m.geom_group[g] = np.where(inside.all(axis=1), self._group0[g], 5)
+        world = d.geom_xpos[g][:, None, :] + np.einsum("nij,nkj->nki", mats, self._arm_corners)
+        dist = ((world - self._cam_pos) @ self._cam_mat) @ self._planes.T  # (n, 8, planes)
+        outside = (dist < 0).all(axis=1).any(axis=1)
+        m.geom_group[g] = np.where(outside, 5, self._group0[g])
 
     # ------------------------------------------------------------------ control
     def _control(self) -> None:
+        # the servos are PD on position with damping on velocity (kp, kv): a set-point
+        # of q + (kv/kp) v makes them track the path's velocity too (no lag)
         t = self.data.time
-        q, _ = self._arm.sample(t)
-        self.data.ctrl[self._arm_act] = q
-        c, _ = self._hand.sample(t)
-        self.data.ctrl[self._hand_act] = c[0] * ms.HAND_RANGE
+        q, v = self._arm.sample(t)
+        self.data.ctrl[self._arm_act] = q + ms.ARM_KV / ms.ARM_KP * v
+        c, dc = self._hand.sample(t)
+        self.data.ctrl[self._hand_act] = (c[0] + ms.HAND_KV / ms.HAND_KP * dc[0]) * ms.HAND_RANGE
         self._control_hand_and_balls()
 
     def _closure(self) -> float:
@@ -545,7 +565,7 @@ class MujocoTabletop(Embodiment):
     def _palm_holds_rest(self) -> bool:
         d = self.data
         normal = -d.xmat[self._hand_body].reshape(3, 3)[:, 1]
-        near = np.linalg.norm(d.site_xpos[self._grasp_site] - self._rest["POS5"]) <= PLACE_TOL
+        near = np.linalg.norm(d.site_xpos[self._grasp_site] - self._rest["POS5"]) <= PALM_TOL
         return bool(normal[2] >= PALM_UP and near)
 
     def _hand_open_at_pos5(self) -> bool:
@@ -585,9 +605,10 @@ class MujocoTabletop(Embodiment):
         qs = [self._postures[w] for w in waypoints]
         q, _ = self._arm.sample(t)
         durations = []
+        lo = ARM_DURATION[0] if len(qs) == 1 else VIA_MIN_DURATION
         for qw in qs:
             span = float(np.degrees(np.abs(qw - q).max()))
-            durations.append(float(np.clip(span / ARM_SPEED, *ARM_DURATION)))
+            durations.append(float(np.clip(span / ARM_SPEED, lo, ARM_DURATION[1])))
             q = qw
         self._arm.plan(t, qs, durations)
 

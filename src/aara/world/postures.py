@@ -61,8 +61,8 @@ def posture_goals(layout: TableLayout = DEFAULT_LAYOUT) -> dict[str, PostureGoal
 
     - POS1: the hand over the ball at POS1, the palm facing it from above, a little
       behind and to the right: seen from the eye it hides about half of the ball (2 of
-      its 5 active cells stay), the cue to close; ``scene-layout.md``'s normal
-      (0.5, −0.5, −0.7) hid only one cell of five here.
+      its 5 active cells stay), the cue to close; with ``scene-layout.md``'s normal
+      (0.5, −0.5, −0.7) three stayed, one of them at 0.32, a thin margin.
     - POS2: a held ball 5 cm above the ramp's high end, palm facing down the ramp.
     - POS5: the palm at (−0.28, 0.22, 0.12), facing up toward the eye: a ball given
       into the hand lies in it.
@@ -70,7 +70,7 @@ def posture_goals(layout: TableLayout = DEFAULT_LAYOUT) -> dict[str, PostureGoal
     - LIFT1, LIFT6: a held ball 8 cm above POS1, 6 cm above POS6 (higher is out of
       reach there).
     """
-    n1 = _unit((0.35, -0.44, -0.83))
+    n1 = _unit((0.43, -0.47, -0.77))
     pos1 = np.asarray(layout.pos1_ball, float)
     up = np.array([0.0, 0.0, 1.0])
     pos6 = np.asarray(layout.pos6_ball, float) + 0.005 * up
@@ -85,25 +85,26 @@ def posture_goals(layout: TableLayout = DEFAULT_LAYOUT) -> dict[str, PostureGoal
     }
 
 
-#: IK seeds (degrees, ``ARM_JOINTS`` order), from ``scene-layout.md`` (POS6 and LIFT6:
-#: from a first solve, since our POS6 holds a ball above the table; see ``posture_goals``).
+#: IK seeds (degrees, ``ARM_JOINTS`` order): ``scene-layout.md``'s targets for POS2 and
+#: POS5, and first solves from them where our goals differ (POS1's palm normal, LIFT1;
+#: POS6 and LIFT6 hold a ball above the table; see :func:`posture_goals`).
 SEEDS: dict[str, tuple[float, ...]] = {
-    "POS1": (-11.3, 32.6, 23.2, 86.8, 23.1, 13.9, -18.1),
+    "POS1": (-12.9, 32.1, 23.1, 83.6, 19.3, 17.6, -18.9),
     "POS2": (-57.3, 40.7, 27.3, 36.1, 13.0, 12.0, -18.1),
     "POS5": (-27.9, 11.9, -27.4, 88.0, -55.7, -9.9, 25.0),
     "POS6": (-0.1, 95.8, 69.0, 86.7, -14.1, -52.9, 1.0),
-    "LIFT1": (-38.7, 62.4, 58.6, 96.7, -12.8, 0.1, -17.5),
+    "LIFT1": (-38.8, 61.0, 58.5, 93.9, -17.4, 3.3, -19.0),
     "LIFT6": (-8.2, 114.3, 72.6, 99.9, -25.2, -48.2, 0.5),
 }
 
 #: Joint targets (degrees, ``ARM_JOINTS`` order), solved by :func:`solve` from ``SEEDS``
 #: for :func:`posture_goals` of the default layout (``python -m aara.world.postures``).
 TARGETS: dict[str, tuple[float, ...]] = {
-    "POS1": (-11.23, 32.56, 23.18, 87.00, 23.27, 13.67, -18.00),
+    "POS1": (-12.94, 32.09, 23.10, 83.63, 19.33, 17.61, -18.88),
     "POS2": (-56.46, 40.12, 27.14, 37.57, 12.85, 11.47, -17.01),
     "POS5": (-27.98, 11.78, -27.45, 88.11, -55.81, -10.04, 24.99),
     "POS6": (-0.07, 95.78, 69.02, 86.70, -14.08, -52.87, 1.01),
-    "LIFT1": (-38.68, 62.35, 58.60, 96.74, -12.83, 0.06, -17.46),
+    "LIFT1": (-38.83, 61.03, 58.49, 93.91, -17.37, 3.29, -18.98),
     "LIFT6": (-8.18, 114.29, 72.60, 99.86, -25.18, -48.17, 0.49),
 }
 
