@@ -11,6 +11,8 @@ One time-step t:
    the balls, carried out now;
 5. everything is recorded; trial ends move the protocol on.
 
+:class:`Loop` is that wiring and its record, whoever the tutor is (the scripted one, or a
+person at ``aara teach``); :class:`Experiment` adds the protocol and the scripted tutor.
 The loop is the only place that sees both the model and the tutor; it passes nothing of
 the model to the tutor.
 """
@@ -28,7 +30,7 @@ from aara.experiment.records import RunWriter
 from aara.model import AARA
 from aara.tutor.base import Feedback, Tutor
 from aara.tutor.situations import start_layout
-from aara.world.base import BALLS, Embodiment, Observation, SceneState
+from aara.world.base import BALLS, Embodiment, Observation, SceneState, TutorAction
 
 #: The paper's results to set ours against (SPEC §5).
 PAPER = {
@@ -44,8 +46,159 @@ Perceive = Callable[[Observation], np.ndarray]
 Progress = Callable[[dict[str, Any]], None]
 
 
+class Loop:
+    """world → perception → model → world, recorded: one time-step per :meth:`step`.
+
+    Parameters
+    ----------
+    world : Embodiment
+    perceive : callable
+        Observation → p, the abstractions (length ``model.n_abstractions``).
+    model : AARA
+    writer : RunWriter, optional
+        Where the record goes (None: nothing is recorded).
+    """
+
+    def __init__(
+        self, world: Embodiment, perceive: Perceive, model: AARA, writer: RunWriter | None = None
+    ) -> None:
+        self.world, self.perceive, self.model, self.writer = world, perceive, model, writer
+        self.units = model.units
+        prm = model.params
+        self._multiplicative = prm.rule == "multiplicative"
+        self._alpha = prm.alpha
+        self.associated: set[int] = set()
+        self.t = 0
+        self.p = np.zeros(model.n_abstractions)
+        self.last_applied: dict[str, float] = {}
+        #: Where the run is (e.g. visit, env, occurrence, trial): added to every row, and its
+        #: ``visit`` to every event. Set by whoever drives the loop.
+        self.context: dict[str, Any] = {}
+
+    def begin(self, seed: int | None, layout: dict[str, str | None]) -> SceneState:
+        """Reset the world; the model's first reactions (Eq. 1 at t = 0) take effect."""
+        self.world.reset(seed=seed, layout=layout)
+        self.world.act(self.model.states)
+        return self.world.scene()
+
+    def step(
+        self, nps: dict[str, float], np_events: list[dict[str, Any]] | None = None
+    ) -> tuple[SceneState, list[dict[str, Any]]]:
+        """One time-step with the NPs decided after the previous one.
+
+        Returns the scene after the world advanced and the NP events of this step, each
+        completed with its time, the elements it acted on and the activation margins; an
+        NP that could act on no element comes back with ``kind == "unteachable"`` and is
+        not applied (it would change nothing).
+        """
+        obs = self.world.observe()
+        p = self.p = np.asarray(self.perceive(obs), dtype=np.float64)
+        active = np.flatnonzero(p > 0 if self._multiplicative else p >= self._alpha)
+        by_unit = {e["unit"]: e for e in (np_events or [])}
+        applied: dict[str, float] = {}
+        events = []
+        for unit, n in nps.items():
+            ev = dict(by_unit.get(unit, {"kind": "np", "unit": unit, "n": n}))
+            ev.update(t=self.t, elements=active.tolist())
+            if "visit" in self.context:
+                ev["visit"] = self.context["visit"]
+            if active.size == 0:
+                ev["kind"] = "unteachable"
+            else:
+                applied[unit] = n
+            events.append(ev)
+        a_pre = self._activations(p) if applied else None
+        reactions = self.model.step(p, applied)
+        self.last_applied = applied
+        if applied:
+            self.associated.update(active.tolist())
+        for ev in events:
+            if ev["kind"] == "np":
+                self._complete_np_event(ev, a_pre)
+            self.event(ev)
+        self.world.act(reactions)
+        self.world.advance()
+        return self.world.scene(), events
+
+    def record(self, scene: SceneState, fb: Feedback) -> None:
+        """Record the time-step just made, with what the tutor made of it."""
+        if self.writer is not None:
+            self.writer.step(self._row(scene, fb))
+        self.t += 1
+
+    def tutor_acts(self, actions: list[TutorAction]) -> list[TutorAction]:
+        """Carry out the tutor's actions on the balls; returns those the world refused."""
+        failed = []
+        for action in actions:
+            try:
+                self.world.tutor_act(action)
+            except ValueError as exc:  # e.g. a ball put where the other already is
+                failed.append(action)
+                self.event(
+                    {"kind": "action_failed", "t": self.t, "action": str(action), "error": str(exc)}
+                )
+        return failed
+
+    def event(self, ev: dict[str, Any]) -> None:
+        if self.writer is not None:
+            self.writer.event(ev)
+
+    def save_model(self) -> None:
+        if self.writer is not None:
+            self.model.save(self.writer.folder / "model.npz")
+
+    # ------------------------------------------------------------------ internals
+    def _activations(self, p: np.ndarray) -> dict[str, np.ndarray]:
+        return {u: self.model.unit(u).offsets + p @ self.model.unit(u).weights for u in self.units}
+
+    def _complete_np_event(self, ev: dict[str, Any], a_pre: dict[str, np.ndarray] | None) -> None:
+        """Add the margin between the appropriate and the judged reaction's activations."""
+        unit = ev["unit"]
+        states = list(self.units[unit])
+        want, judged = ev.get("appropriate"), ev.get("state")
+        a_post = self.model.unit(unit).activations
+        if want in states and judged in states and a_pre is not None:
+            i, j = states.index(want), states.index(judged)
+            ev["margin_before"] = float(a_pre[unit][i] - a_pre[unit][j])
+            ev["margin_after"] = float(a_post[i] - a_post[j])
+        ev["activations_after"] = a_post.tolist()
+
+    def _row(self, scene: SceneState, fb: Feedback) -> dict[str, Any]:
+        p = self.p
+        row: dict[str, Any] = {
+            "t": self.t,
+            "time": scene.time,
+            **self.context,
+            "situation": fb.situation,
+        }
+        for name in self.units:
+            u = self.model.unit(name)
+            row[f"c_{name}"] = u.state
+            row[f"ci_{name}"] = u.state_index
+            row[f"l_{name}"] = u.lability
+            for s, a in zip(u.reactions, u.activations.tolist(), strict=True):
+                row[f"a_{name}_{s}"] = a
+            row[f"n_{name}"] = float(self.last_applied.get(name, 0.0))
+            row[f"switch_{name}"] = u.switch_update
+            row[f"want_{name}"] = fb.appropriate.get(name) or ""
+        for ball in BALLS:
+            b = scene.balls[ball]
+            row[f"{ball}_where"] = b.where
+            row[f"{ball}_x"], row[f"{ball}_y"], row[f"{ball}_z"] = map(float, b.position)
+        row["arm_nearest"] = scene.arm.nearest
+        row["arm_target"] = scene.arm.target
+        row["arm_settled"] = bool(scene.arm.settled)
+        row["hand_state"] = scene.hand.state
+        row["hand_target"] = scene.hand.target
+        row["hand_holding"] = scene.hand.holding or ""
+        nz = np.flatnonzero(p)
+        row["p_idx"] = nz.astype(np.uint16).tolist()
+        row["p_val"] = p[nz].tolist()
+        return row
+
+
 class Experiment:
-    """Wires a world, a perception, a model and a tutor, and runs a protocol.
+    """A protocol taught by a (scripted) tutor, on a :class:`Loop`.
 
     Parameters
     ----------
@@ -75,17 +228,16 @@ class Experiment:
         seed: int = 0,
         max_steps: int = 100_000,
     ) -> None:
-        self.world, self.perceive, self.model, self.tutor = world, perceive, model, tutor
-        self.protocol, self.writer, self.seed, self.max_steps = protocol, writer, seed, max_steps
-        self.units = model.units
-        prm = model.params
-        self._multiplicative = prm.rule == "multiplicative"
-        self._alpha = prm.alpha
+        self.loop = Loop(world, perceive, model, writer)
+        self.world, self.model, self.tutor, self.writer = world, model, tutor, writer
+        self.protocol, self.seed, self.max_steps = protocol, seed, max_steps
         self.visits: list[VisitRecord] = []
-        self.associated: set[int] = set()
-        self.t = 0
         self.status = "not started"
         self._occurrences: dict[str, int] = {}
+
+    @property
+    def t(self) -> int:
+        return self.loop.t
 
     # ------------------------------------------------------------------ running
     def run(self, progress: Progress | None = None) -> dict[str, Any]:
@@ -106,58 +258,53 @@ class Experiment:
             if self.writer is not None:
                 self.writer.close()
                 self.writer.summary(summary)
-                self._save_model()
+                self.loop.save_model()
         return summary
 
     def _run(self, progress: Progress | None) -> None:
-        world, model, tutor = self.world, self.model, self.tutor
+        loop, tutor = self.loop, self.tutor
         plans = self.protocol.visits
-        world.reset(seed=self.seed, layout=start_layout(plans[0].env))
-        world.act(model.states)  # Eq. 1 at t = 0: the model's first reactions
+        loop.begin(self.seed, start_layout(plans[0].env))
         vi = 0
         self._begin_visit(vi)
         pending: dict[str, float] = {}
         pending_events: list[dict[str, Any]] = []
         while True:
-            if self.t >= self.max_steps:
+            if loop.t >= self.max_steps:
                 self.status = "max_steps"
                 self._end_visit(vi, learned=False)
                 return
-            obs = world.observe()
-            p = np.asarray(self.perceive(obs), dtype=np.float64)
-            applied, np_events = self._check_nps(p, pending, pending_events)
-            a_pre = self._activations(p) if applied else None
-            reactions = model.step(p, applied)
-            for ev in np_events:
-                self._complete_np_event(ev, a_pre)
-                self._event(ev)
-            world.act(reactions)
-            world.advance()
-            scene = world.scene()
+            visit = self.visits[-1]
+            scene, events = loop.step(pending, pending_events)
+            for ev in events:
+                if ev["kind"] == "unteachable":
+                    visit.unteachable += 1
+                    tutor.unteachable(ev["unit"], [])
+                elif ev["n"] > 0:
+                    visit.np_positive += 1
+                else:
+                    visit.np_negative += 1
             fb = tutor.watch(scene)
             self._tutor_acts(fb.actions)
-            self._record(p, applied, scene, fb)
-            visit = self.visits[-1]
+            loop.record(scene, fb)
             visit.steps += 1
+            pending, pending_events = dict(fb.nps), [e for e in fb.events if e["kind"] == "np"]
             for ev in fb.events:
-                if ev["kind"] == "trial_end":
-                    ev = {**ev, "t": self.t, "visit": vi}
-                    self._event(ev)
-                    plan = plans[vi]
-                    if visit.end_trial(plan, ev["np_free"], ev["outcome"] == "reset"):
-                        self._end_visit(vi, visit.learned)
-                        vi += 1
-                        if vi >= len(plans):
-                            self.status = "complete"
-                            self.t += 1
-                            return
-                        self._begin_visit(vi)
-                        pending_events, fb.nps = [], {}
-                        break
-            pending = dict(fb.nps)
-            pending_events = [dict(e, visit=vi) for e in fb.events if e["kind"] == "np"]
-            self.t += 1
-            if progress is not None and (self.t % 10 == 0):
+                if ev["kind"] != "trial_end":
+                    continue
+                loop.event({**ev, "t": loop.t - 1, "visit": vi})
+                ended = visit.end_trial(plans[vi], ev["np_free"], ev["outcome"] == "reset")
+                loop.context["trial"] = visit.trials + 1
+                if ended:
+                    self._end_visit(vi, visit.learned)
+                    vi += 1
+                    if vi >= len(plans):
+                        self.status = "complete"
+                        return
+                    self._begin_visit(vi)
+                    pending, pending_events = {}, []
+                    break
+            if progress is not None and (loop.t % 10 == 0):
                 progress(self.progress_info())
 
     # ------------------------------------------------------------------ visits
@@ -165,8 +312,9 @@ class Experiment:
         plan = self.protocol.visits[vi]
         occ = self._occurrences[plan.env] = self._occurrences.get(plan.env, 0) + 1
         self.visits.append(VisitRecord(plan.env, occ, plan.phase, start=self.t))
+        self.loop.context = {"visit": vi, "env": plan.env, "occurrence": occ, "trial": 1}
         self._tutor_acts(self.tutor.begin_visit(plan.env, self.world.scene()))
-        self._event(
+        self.loop.event(
             {
                 "kind": "visit_start",
                 "t": self.t,
@@ -177,120 +325,20 @@ class Experiment:
             }
         )
 
-    def _tutor_acts(self, actions: list) -> None:
+    def _tutor_acts(self, actions: list[TutorAction]) -> None:
         """Carry out the tutor's actions on the balls, then let it see the result."""
-        if not actions:
-            return
-        for action in actions:
-            try:
-                self.world.tutor_act(action)
-            except ValueError as exc:  # e.g. a ball put where the other already is
-                self._event(
-                    {"kind": "action_failed", "t": self.t, "action": str(action), "error": str(exc)}
-                )
-        self.tutor.look(self.world.scene())
+        if actions:
+            self.loop.tutor_acts(actions)
+            self.tutor.look(self.world.scene())
 
     def _end_visit(self, vi: int, learned: bool | None) -> None:
         v = self.visits[-1]
         v.learned = bool(learned)
-        self._event({"kind": "visit_end", "t": self.t, "visit": vi, **v.to_dict()})
+        self.loop.event({"kind": "visit_end", "t": self.t, "visit": vi, **v.to_dict()})
         if self.writer is not None:
             self.writer.flush()
             self.writer.summary(self.summary())
-            self._save_model()
-
-    # ------------------------------------------------------------------ NPs
-    def _check_nps(
-        self, p: np.ndarray, pending: dict[str, float], events: list[dict[str, Any]]
-    ) -> tuple[dict[str, float], list[dict[str, Any]]]:
-        """Split the tutor's NPs into those applied and those that can act on nothing."""
-        applied: dict[str, float] = {}
-        out = []
-        active = np.flatnonzero(p > 0 if self._multiplicative else p >= self._alpha)
-        by_unit = {e["unit"]: e for e in events}
-        for unit, n in pending.items():
-            ev = dict(by_unit.get(unit, {"kind": "np", "unit": unit, "n": n}))
-            ev["t"] = self.t
-            ev["elements"] = active.tolist()
-            if active.size == 0:
-                ev["kind"] = "unteachable"
-                self.visits[-1].unteachable += 1
-                self.tutor.unteachable(unit, [])
-                self._event(ev)
-                continue
-            applied[unit] = n
-            self.associated.update(active.tolist())
-            v = self.visits[-1]
-            if n > 0:
-                v.np_positive += 1
-            else:
-                v.np_negative += 1
-            out.append(ev)
-        return applied, out
-
-    def _activations(self, p: np.ndarray) -> dict[str, np.ndarray]:
-        return {u: self.model.unit(u).offsets + p @ self.model.unit(u).weights for u in self.units}
-
-    def _complete_np_event(self, ev: dict[str, Any], a_pre: dict[str, np.ndarray] | None) -> None:
-        """Add the margin between the appropriate and the judged reaction's activations."""
-        unit = ev["unit"]
-        states = list(self.units[unit])
-        want, judged = ev.get("appropriate"), ev.get("state")
-        a_post = self.model.unit(unit).activations
-        if want in states and judged in states and a_pre is not None:
-            i, j = states.index(want), states.index(judged)
-            ev["margin_before"] = float(a_pre[unit][i] - a_pre[unit][j])
-            ev["margin_after"] = float(a_post[i] - a_post[j])
-        ev["activations_after"] = a_post.tolist()
-
-    # ------------------------------------------------------------------ records
-    def _event(self, ev: dict[str, Any]) -> None:
-        if self.writer is not None:
-            self.writer.event(ev)
-
-    def _record(
-        self, p: np.ndarray, applied: dict[str, float], scene: SceneState, fb: Feedback
-    ) -> None:
-        if self.writer is None:
-            return
-        v = self.visits[-1]
-        row: dict[str, Any] = {
-            "t": self.t,
-            "time": scene.time,
-            "visit": len(self.visits) - 1,
-            "env": v.env,
-            "occurrence": v.occurrence,
-            "trial": v.trials + 1,
-            "situation": fb.situation,
-        }
-        for name in self.units:
-            u = self.model.unit(name)
-            row[f"c_{name}"] = u.state
-            row[f"ci_{name}"] = u.state_index
-            row[f"l_{name}"] = u.lability
-            for s, a in zip(u.reactions, u.activations.tolist(), strict=True):
-                row[f"a_{name}_{s}"] = a
-            row[f"n_{name}"] = float(applied.get(name, 0.0))
-            row[f"switch_{name}"] = u.switch_update
-            row[f"want_{name}"] = fb.appropriate.get(name) or ""
-        for ball in BALLS:
-            b = scene.balls[ball]
-            row[f"{ball}_where"] = b.where
-            row[f"{ball}_x"], row[f"{ball}_y"], row[f"{ball}_z"] = map(float, b.position)
-        row["arm_nearest"] = scene.arm.nearest
-        row["arm_target"] = scene.arm.target
-        row["arm_settled"] = bool(scene.arm.settled)
-        row["hand_state"] = scene.hand.state
-        row["hand_target"] = scene.hand.target
-        row["hand_holding"] = scene.hand.holding or ""
-        nz = np.flatnonzero(p)
-        row["p_idx"] = nz.astype(np.uint16).tolist()
-        row["p_val"] = p[nz].tolist()
-        self.writer.step(row)
-
-    def _save_model(self) -> None:
-        if self.writer is not None:
-            self.model.save(self.writer.folder / "model.npz")
+            self.loop.save_model()
 
     # ------------------------------------------------------------------ summaries
     def progress_info(self) -> dict[str, Any]:
@@ -329,7 +377,7 @@ class Experiment:
                 "np_negative": nneg,
                 "np_total": npos + nneg,
                 "revisit_nps": revisit,
-                "associated_elements": len(self.associated),
+                "associated_elements": len(self.loop.associated),
                 "unteachable": sum(v.unteachable for v in self.visits),
                 "trials": sum(v.trials for v in self.visits),
                 "trials_reset": sum(v.trials_reset for v in self.visits),
@@ -338,6 +386,6 @@ class Experiment:
                 ),
                 "wall_time_s": round(getattr(self, "wall_time", 0.0), 2),
             },
-            "associated_elements": sorted(self.associated),
+            "associated_elements": sorted(self.loop.associated),
             "paper": PAPER,
         }
