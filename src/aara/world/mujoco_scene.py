@@ -426,18 +426,18 @@ def _add_views(spec: mujoco.MjSpec, lay: TableLayout, head_pos, head_mat) -> Non
     cam.pos = head_mat.T @ (np.asarray(lay.eye_pos, float) - head_pos)
     cam.quat = _mat2quat(head_mat.T @ cam_mat)
     cam.fovy = lay.eye_fovy
-    # the view for people, from the far side of the table, up and to the right
+    # the view for people: from across the table, to the robot's left, above
     scene = spec.worldbody.add_camera()
     scene.name = "scene"
-    eye = np.array([-0.95, 0.62, 0.42])
-    target = np.array([-0.22, 0.06, 0.02])
+    eye = np.array([-0.98, -0.55, 0.58])
+    target = np.array([-0.19, 0.07, 0.10])
     fwd = (target - eye) / np.linalg.norm(target - eye)
     right = np.cross(fwd, [0.0, 0.0, 1.0])
     right /= np.linalg.norm(right)
     up = np.cross(right, fwd)
     scene.pos = eye
     scene.quat = _mat2quat(np.column_stack([right, up, -fwd]))
-    scene.fovy = 45.0
+    scene.fovy = 42.0
     light = spec.worldbody.add_light()
     light.name = "sun"
     light.pos = np.array([-0.3, 0.2, 1.5])

@@ -1,0 +1,127 @@
+"""Pictures for the README: the scene, and the eye's view with the arm at each posture.
+
+``python -m aara.world.pictures [--out docs/images]`` (or ``aara pictures``) writes
+
+- ``scene.png``: the view for people (480 x 640), the arm over the green ball at POS1,
+  the blue ball at POS3;
+- ``eye_POS1.png``, ``eye_POS2.png``, ``eye_POS5.png``, ``eye_POS6.png``: what the
+  right eye sees (320 x 240, drawn at twice the size) with the same balls and the arm at
+  each posture, the hand open, with the 16 x 12 grid of the perceptual system and the
+  cells whose green or blue fraction is >= α outlined and named (``g68`` is green
+  element 68, column 5, row 8: cell = col * 12 + row).
+
+The images are rendered from the simulation, not drawn by hand.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from aara.world.base import ARM_POSTURES
+
+BALLS = {"green": "POS1", "blue": "POS3"}
+
+
+def eye_figure(image: np.ndarray, p: np.ndarray, alpha: float, title: str, path: Path) -> None:
+    """Save an eye image, twice its size, with the grid and the active cells named."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    from aara.perception import (
+        BLUE0,
+        GREEN0,
+        GRID_ROWS,
+        N_CELLS,
+        cell_edges,
+        element_name,
+    )
+
+    h, w = image.shape[:2]
+    rows, cols = cell_edges(h, w)
+    fig = plt.figure(figsize=(2 * w / 100, 2 * h / 100 + 0.4), dpi=100)
+    ax = fig.add_axes((0, 0, 1, 2 * h / (2 * h + 40)))
+    ax.imshow(image, extent=(0, w, h, 0), interpolation="nearest")
+    for x in cols:
+        ax.axvline(x, color="white", lw=0.4, alpha=0.5)
+    for y in rows:
+        ax.axhline(y, color="white", lw=0.4, alpha=0.5)
+    for base, colour in ((GREEN0, "#00ff66"), (BLUE0, "#33ccff")):
+        for c in np.flatnonzero(p[base:base + N_CELLS] >= alpha):
+            col, row = divmod(int(c), GRID_ROWS)
+            x0, y0 = cols[col], rows[row]
+            ax.add_patch(Rectangle((x0, y0), cols[col + 1] - x0, rows[row + 1] - y0,
+                                   fill=False, ec=colour, lw=1.6))
+            ax.text(x0 + 1.5, y0 + 6, element_name(base + int(c)), color="white", fontsize=6,
+                    bbox={"facecolor": "black", "alpha": 0.5, "pad": 0.5, "lw": 0})
+    ax.set_xlim(0, w)
+    ax.set_ylim(h, 0)
+    ax.axis("off")
+    fig.text(0.01, 1 - 0.2 / (2 * h / 100 + 0.4), title, fontsize=9, va="center")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def write_pictures(out: str | Path = "docs/images", world=None, alpha: float | None = None
+                   ) -> list[Path]:
+    """Render and write the pictures; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from aara.perception import Perception, element_name
+    from aara.world.mujoco_world import MujocoTabletop
+    from aara.world.situations import default_alpha
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    alpha = default_alpha() if alpha is None else alpha
+    own = world is None
+    world = MujocoTabletop() if own else world
+    perception = Perception()
+    written = []
+    try:
+        for posture in ARM_POSTURES:
+            world.stage(arm=posture, hand="open", balls=BALLS)
+            for _ in range(5):
+                obs = world.advance()
+            p = perception(obs)
+            names = " ".join(element_name(i) for i in np.flatnonzero(p >= alpha))
+            path = out / f"eye_{posture}.png"
+            eye_figure(obs.image, p, alpha,
+                       f"right eye, arm at {posture}, hand open; >= {alpha}: {names}", path)
+            written.append(path)
+        world.stage(arm="POS1", hand="open", balls=BALLS)
+        for _ in range(5):
+            world.advance()
+        path = out / "scene.png"
+        plt.imsave(path, world.render())
+        written.append(path)
+    finally:
+        if own:
+            world.close()
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write the scene and eye-view pictures (``aara pictures``)."""
+    ap = argparse.ArgumentParser(
+        prog="aara pictures",
+        description="Render the scene and the right eye's view with the arm at each posture "
+                    "(grid and active cells drawn) into PNG files.",
+    )
+    ap.add_argument("--out", default="docs/images", help="folder (default: docs/images)")
+    args = ap.parse_args(argv)
+    for path in write_pictures(args.out):
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
