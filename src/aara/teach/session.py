@@ -1,0 +1,1272 @@
+"""The teaching session of ``aara teach``: one simulation, driven by validated commands.
+
+Nothing here knows of the web. :class:`TeachSession` owns the world (the simulated iCub
+by default), the perceptual system, the AARA model and a :class:`~aara.experiment.loop.Loop`
+that records everything into a run folder of the same format as ``aara demo``'s (so
+``aara plot`` and ``aara explain`` work on it). Two tutors can teach:
+
+- :class:`HumanTutor`, the person at the page: "good" (+0.5) or "bad" (−0.5) for a unit,
+  applied at the next time-step, and the person's hand actions on the balls, carried out
+  at once (so the reply says whether the world allowed them);
+- with the autopilot on, the :class:`~aara.tutor.scripted.ScriptedTutor` of SPEC §4
+  decides for the environment chosen (E1, E2 or E3), and the person's presses are still
+  allowed (a person's NP wins over the autopilot's for the same unit and time-step).
+
+Every NP is recorded with ``"reason": "person"`` (or the scripted tutor's reason), the
+judged ``"state"`` (the unit's target as the scene shows it), and the ``"situation"`` and
+``"appropriate"`` reaction of :func:`~aara.tutor.situations.classify` for the chosen
+environment, so ``aara explain`` can read a taught run like a scripted one.
+
+A new *visit* (the run record's unit of an environment's teaching) starts when the
+environment changes or the autopilot is switched on or off; its ``phase`` is
+``"autopilot"`` or ``"person"``.
+
+:class:`SessionRunner` runs a session in one thread, the only one that touches it: at
+robot speed (10 time-steps per second of wall time; 0.25-20 times that, or as fast as
+possible; paused; single steps). Commands come in through a thread-safe queue; they are
+parsed and checked first (:func:`parse_command`), and a bad one gets an error reply and
+changes nothing. The thread publishes :class:`Frame` s (the state, and the eye image and
+the scene view as JPEG) for any number of viewers; a viewer that goes away changes
+nothing. The record's rows, its summary and the model are written every ``save_every``
+steps (and on pause and on shutdown), so a crash loses little.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime
+import io
+import json
+import math
+import queue
+import sys
+import threading
+import time
+import traceback
+from collections import deque
+from collections.abc import Callable, Mapping
+from concurrent.futures import Future
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from aara.experiment.loop import PAPER, Loop
+from aara.experiment.protocol import VisitRecord
+from aara.experiment.records import RunWriter
+from aara.model import AARA, Params
+from aara.perception import Perception
+from aara.tutor.base import NP_MAGNITUDE, Feedback, Tutor
+from aara.tutor.scripted import ScriptedTutor, TutorTiming
+from aara.tutor.situations import ENVIRONMENTS, classify, start_layout
+from aara.world.base import BALLS, UNITS, Embodiment, SceneState, TutorAction
+
+#: Time-steps per second of wall time at speed 1: robot speed (one step is 0.1 s).
+STEP_RATE = 10.0
+#: The speed factors allowed (besides ``"max"``, as fast as possible).
+MIN_SPEED, MAX_SPEED = 0.25, 20.0
+#: Where the tutor can put a ball ("hand": into the open hand at POS5).
+PUT_PLACES = ("POS1", "POS3", "hand")
+#: Time-steps of each unit's state and lability kept for the page's sparklines.
+HISTORY = 120
+#: NPs listed in the state.
+RECENT_NPS = 25
+#: The longest single-step burst one command may ask for.
+MAX_STEPS_PER_COMMAND = 1000
+
+WorldFactory = Callable[[], Embodiment]
+
+
+class CommandError(ValueError):
+    """A command that is malformed, or that cannot be carried out now; nothing changed."""
+
+
+# --------------------------------------------------------------------------- commands
+#: Each command's fields: name -> required?
+COMMANDS: dict[str, dict[str, bool]] = {
+    "np": {"unit": True, "value": True},
+    "put": {"ball": True, "where": True},
+    "remove": {"ball": True},
+    "reset": {"env": False},
+    "pause": {},
+    "resume": {},
+    "step": {"n": False},
+    "speed": {"value": True},
+    "autopilot": {"on": True, "env": False},
+    "save": {"path": False},
+    "load": {"path": True},
+}
+
+
+@dataclass(frozen=True)
+class Command:
+    """A parsed, checked command: ``cmd`` and its normalised arguments.
+
+    Attributes
+    ----------
+    cmd : str
+        One of :data:`COMMANDS`.
+    args : dict
+        Keyword arguments of the session's handler (e.g. ``{"unit": "arm", "n": -0.5}``).
+    id : str, int or None
+        The client's ``"id"``, echoed in the reply.
+    """
+
+    cmd: str
+    args: Mapping[str, Any] = field(default_factory=dict)
+    id: str | int | None = None
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _choice(cmd: str, name: str, value: Any, choices: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise CommandError(f"{cmd!r}: {name} must be one of {list(choices)}, not {value!r}")
+    return value
+
+
+def _npz_path(cmd: str, value: Any) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise CommandError(f"{cmd!r}: path must be a non-empty string, not {value!r}")
+    if not value.strip().endswith(".npz"):
+        raise CommandError(f"{cmd!r}: a model file's name ends in .npz, not {value!r}")
+    return value.strip()
+
+
+def parse_command(msg: Any) -> Command:
+    """Check a command (a dict, or its JSON text) and normalise its arguments.
+
+    The commands (JSON objects; an optional ``"id"`` is echoed in the reply)::
+
+        {"cmd": "np", "unit": "arm" | "hand", "value": "good" | "bad"}
+        {"cmd": "put", "ball": "green" | "blue", "where": "POS1" | "POS3" | "hand"}
+        {"cmd": "remove", "ball": "green" | "blue"}
+        {"cmd": "reset"}  or  {"cmd": "reset", "env": "E2"}
+        {"cmd": "pause"}, {"cmd": "resume"}, {"cmd": "step"} (or "n": 1..1000)
+        {"cmd": "speed", "value": 0.25..20 | "max"}
+        {"cmd": "autopilot", "on": true | false}  (optional "env": "E1" | "E2" | "E3")
+        {"cmd": "save"}  or  {"cmd": "save", "path": "my-model.npz"}
+        {"cmd": "load", "path": "my-model.npz"}
+
+    Raises
+    ------
+    CommandError
+        Not JSON, not an object, an unknown command, a missing, unknown or bad field.
+    """
+    if isinstance(msg, bytes | bytearray):
+        try:
+            msg = msg.decode("utf-8")
+        except UnicodeDecodeError:
+            raise CommandError("a command is UTF-8 JSON text") from None
+    if isinstance(msg, str):
+        try:
+            msg = json.loads(msg)
+        except ValueError as exc:
+            raise CommandError(f"not JSON: {exc}") from None
+    if not isinstance(msg, dict):
+        raise CommandError('a command is a JSON object such as {"cmd": "pause"}')
+    ident = msg.get("id")
+    if ident is not None and not (isinstance(ident, str) or _is_number(ident)):
+        raise CommandError('"id" must be a string or a number')
+    cmd = msg.get("cmd")
+    if not isinstance(cmd, str) or cmd not in COMMANDS:
+        raise CommandError(f"unknown command {cmd!r}; expected one of {list(COMMANDS)}")
+    spec = COMMANDS[cmd]
+    extra = sorted(set(msg) - set(spec) - {"cmd", "id"})
+    if extra:
+        raise CommandError(f"{cmd!r} takes no field {', '.join(map(repr, extra))}")
+    missing = [k for k, required in spec.items() if required and k not in msg]
+    if missing:
+        raise CommandError(f"{cmd!r} needs {', '.join(map(repr, missing))}")
+    args: dict[str, Any] = {}
+    if cmd == "np":
+        args["unit"] = _choice(cmd, "unit", msg["unit"], tuple(UNITS))
+        value = _choice(cmd, "value", msg["value"], ("good", "bad"))
+        args["n"] = NP_MAGNITUDE if value == "good" else -NP_MAGNITUDE
+    elif cmd == "put":
+        args["ball"] = _choice(cmd, "ball", msg["ball"], BALLS)
+        args["where"] = _choice(cmd, "where", msg["where"], PUT_PLACES)
+    elif cmd == "remove":
+        args["ball"] = _choice(cmd, "ball", msg["ball"], BALLS)
+    elif cmd == "reset":
+        if msg.get("env") is not None:
+            args["env"] = _choice(cmd, "env", msg["env"], ENVIRONMENTS)
+    elif cmd == "step":
+        n = msg.get("n", 1)
+        if not (isinstance(n, int) and not isinstance(n, bool)) or not (
+            1 <= n <= MAX_STEPS_PER_COMMAND
+        ):
+            raise CommandError(f"'step': n must be an integer 1..{MAX_STEPS_PER_COMMAND}")
+        args["n"] = n
+    elif cmd == "speed":
+        value = msg["value"]
+        if value == "max":
+            args["value"] = None
+        elif _is_number(value) and MIN_SPEED <= value <= MAX_SPEED:
+            args["value"] = float(value)
+        else:
+            raise CommandError(
+                f"'speed': value must be a number {MIN_SPEED}..{MAX_SPEED:g} or \"max\", "
+                f"not {value!r}"
+            )
+    elif cmd == "autopilot":
+        if not isinstance(msg["on"], bool):
+            raise CommandError(f"'autopilot': on must be true or false, not {msg['on']!r}")
+        args["on"] = msg["on"]
+        if msg.get("env") is not None:
+            args["env"] = _choice(cmd, "env", msg["env"], ENVIRONMENTS)
+    elif cmd == "save":
+        if msg.get("path") is not None:
+            args["path"] = _npz_path(cmd, msg["path"])
+    elif cmd == "load":
+        args["path"] = _npz_path(cmd, msg["path"])
+    return Command(cmd, args, ident)
+
+
+# --------------------------------------------------------------------------- the person
+def _target(scene: SceneState, unit: str) -> str:
+    return scene.arm.target if unit == "arm" else scene.hand.target
+
+
+class HumanTutor(Tutor):
+    """The person at the page: presses "good" or "bad" for a unit.
+
+    A press is judged against the situation the person sees (``classify(env, scene)``)
+    and queued; it is applied at the next time-step, one NP per unit and time-step (a
+    second press for the same unit before that step is refused). The person's hand
+    actions on the balls are carried out at once by the session, not queued here.
+
+    Parameters
+    ----------
+    env : str
+        The environment whose table names the situations (E1, E2 or E3).
+    magnitude : float
+        |n| of a press (the paper's 0.5).
+    """
+
+    def __init__(self, env: str = "E1", magnitude: float = NP_MAGNITUDE) -> None:
+        if env not in ENVIRONMENTS:
+            raise ValueError(f"unknown environment {env!r}; expected one of {ENVIRONMENTS}")
+        self.env = env
+        self.magnitude = float(magnitude)
+        self._queued: dict[str, dict[str, Any]] = {}
+
+    def begin_visit(self, env: str, scene: SceneState) -> list[TutorAction]:
+        """Name situations by ``env`` from now on; a person lays out the balls by hand."""
+        classify(env, scene)  # validates env
+        self.env = env
+        return []
+
+    def press(
+        self, unit: str, n: float, scene: SceneState, trial: int | None = None
+    ) -> dict[str, Any]:
+        """Queue an NP ``n`` for ``unit``, judged in ``scene``; returns its event.
+
+        Raises
+        ------
+        CommandError
+            An unknown unit, or an NP for it is already waiting for the next step.
+        """
+        if unit not in UNITS:
+            raise CommandError(f"unknown unit {unit!r}; expected one of {list(UNITS)}")
+        if unit in self._queued:
+            raise CommandError(
+                f"an NP for the {unit} is already waiting for the next time-step "
+                "(one per unit and time-step)"
+            )
+        sit = classify(self.env, scene)
+        ev = {
+            "kind": "np",
+            "unit": unit,
+            "n": float(n),
+            "reason": "person",
+            "situation": sit.name,
+            "state": _target(scene, unit),
+            "appropriate": sit.appropriate(unit),
+            "trial": trial,
+        }
+        self._queued[unit] = ev
+        return ev
+
+    @property
+    def queued(self) -> dict[str, float]:
+        """``{unit: n}`` of the presses waiting for the next time-step."""
+        return {u: e["n"] for u, e in self._queued.items()}
+
+    def take(self) -> list[dict[str, Any]]:
+        """The queued presses' events (the queue is emptied)."""
+        events = list(self._queued.values())
+        self._queued.clear()
+        return events
+
+    def clear(self) -> None:
+        """Drop the queued presses (the scene they judged is gone)."""
+        self._queued.clear()
+
+    def watch(self, scene: SceneState) -> Feedback:
+        """The situation as the person sees it, and the presses queued since the last look."""
+        sit = classify(self.env, scene)
+        events = self.take()
+        return Feedback(
+            nps={e["unit"]: e["n"] for e in events},
+            events=events,
+            situation=sit.name,
+            appropriate={u: sit.appropriate(u) for u in UNITS},
+        )
+
+
+# --------------------------------------------------------------------------- the session
+def default_run_folder(root: str | Path = "runs") -> Path:
+    """``runs/teach-<YYYYmmdd-HHMMSS>`` (with ``-2``, ``-3``, ... if that one is taken)."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path(root) / f"teach-{stamp}"
+    candidate, i = base, 1
+    while candidate.exists():
+        i += 1
+        candidate = base.with_name(f"{base.name}-{i}")
+    return candidate
+
+
+def make_teach_world(name: str, scene_size: tuple[int, int] = (360, 480)) -> Embodiment:
+    """The worlds of ``aara teach``: ``"mujoco"`` (the simulated iCub) or ``"abstract"``."""
+    if name == "mujoco":
+        from aara.world.mujoco_world import MujocoTabletop
+
+        return MujocoTabletop(scene_size=scene_size)
+    if name == "abstract":
+        from aara.world.abstract import AbstractTabletop
+
+        return AbstractTabletop()
+    raise ValueError(f"unknown world {name!r}; expected 'mujoco' or 'abstract'")
+
+
+def check_model(model: AARA, n_abstractions: int) -> None:
+    """Refuse a model that does not fit this robot (its units or perception differ).
+
+    Raises
+    ------
+    ValueError
+    """
+    if model.n_abstractions != n_abstractions:
+        raise ValueError(
+            f"the model reacts to {model.n_abstractions} abstractions; this robot's "
+            f"perception gives {n_abstractions}"
+        )
+    units = {k: list(v) for k, v in model.units.items()}
+    if units != {k: list(v) for k, v in UNITS.items()}:
+        raise ValueError(f"the model's units {units} are not this robot's {dict(UNITS)}")
+
+
+def _jpeg(image: np.ndarray, quality: int = 85) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(image, dtype=np.uint8)).save(
+        buf, format="JPEG", quality=quality
+    )
+    return buf.getvalue()
+
+
+class TeachSession:
+    """The simulation of ``aara teach`` (see the module docstring). Not thread-safe: one
+    thread makes it and uses it (:class:`SessionRunner` does).
+
+    Parameters
+    ----------
+    out : path, optional
+        The run folder (default :func:`default_run_folder`).
+    world : {"mujoco", "abstract"} or callable
+        The world, by name or as a factory of an :class:`~aara.world.base.Embodiment`
+        (tests use :class:`~aara.world.abstract.AbstractTabletop`).
+    model : AARA, path or None
+        A model to go on teaching, or the path of one saved with ``save``; None makes a
+        new one with ``seed`` and ``params``.
+    seed : int
+        Seeds the new model's offsets and the world.
+    env : str
+        The environment whose table names the situations at the start (E1).
+    params : Params, optional
+        Of a new model (default the paper's).
+    timing : TutorTiming, optional
+        The autopilot's timing.
+    autopilot : bool
+        Start with the scripted tutor teaching.
+    save_every : int
+        Time-steps between writes of the rows, the summary and the model.
+    overwrite : bool
+        Replace a run already in ``out``.
+    argv : list of str, optional
+        The command line, for the configuration.
+
+    Raises
+    ------
+    ValueError
+        A bad world, environment or model; FileExistsError: ``out`` holds a run.
+    """
+
+    def __init__(
+        self,
+        out: str | Path | None = None,
+        *,
+        world: str | WorldFactory = "mujoco",
+        model: AARA | str | Path | None = None,
+        seed: int = 0,
+        env: str = "E1",
+        params: Params | None = None,
+        timing: TutorTiming | None = None,
+        autopilot: bool = False,
+        save_every: int = 100,
+        overwrite: bool = False,
+        argv: list[str] | None = None,
+    ) -> None:
+        if env not in ENVIRONMENTS:
+            raise ValueError(f"unknown environment {env!r}; expected one of {ENVIRONMENTS}")
+        if save_every < 1:
+            raise ValueError("save_every must be >= 1")
+        self.perception = Perception()
+        loaded_from = None
+        if model is None:
+            model = AARA(self.perception.n_elements, UNITS, params=params, seed=seed)
+        elif isinstance(model, str | Path):
+            loaded_from = str(Path(model).resolve())
+            model = AARA.load(model)
+        check_model(model, self.perception.n_elements)
+        timing = timing or TutorTiming()
+        self.world: Embodiment = make_teach_world(world) if isinstance(world, str) else world()
+        world_name = world if isinstance(world, str) else self.world.info.name
+        self.folder = Path(out) if out is not None else default_run_folder()
+        self.seed, self.save_every = seed, save_every
+        config = {
+            "seed": seed,
+            "world": world_name,
+            "world_info": asdict(self.world.info),
+            "units": {k: list(v) for k, v in model.units.items()},
+            "n_abstractions": self.perception.n_elements,
+            "params": model.params.to_dict(),
+            "model_seed": model.seed,
+            "model_loaded_from": loaded_from,
+            "tutor": {
+                "kind": "interactive",
+                "magnitude": NP_MAGNITUDE,
+                "autopilot": {"kind": "scripted", "timing": asdict(timing)},
+            },
+            "env": env,
+            "save_every": save_every,
+            "versions": _versions(),
+            "argv": list(sys.argv if argv is None else argv),
+            "started": datetime.datetime.now().isoformat(timespec="seconds"),
+        }
+        try:
+            self.writer = RunWriter(
+                self.folder, config, flush_every=save_every, overwrite=overwrite
+            )
+        except BaseException:
+            self.world.close()
+            raise
+        self.loop = Loop(self.world, self.perception, model, self.writer)
+        self.human = HumanTutor(env)
+        self.scripted = ScriptedTutor(timing)
+        self.env, self.autopilot = env, False
+        self.paused = False
+        #: Speed factor (1: robot speed), or None: as fast as possible.
+        self.speed: float | None = 1.0
+        #: Bumped by every step and every command: the state a viewer sees has changed.
+        self.version = 0
+        self.visits: list[VisitRecord] = []
+        self.saved: list[str] = []
+        self.error: str | None = None
+        self.closed = False
+        self._t0 = time.perf_counter()
+        self._occurrences: dict[str, int] = {}
+        self._pending: dict[str, float] = {}
+        self._pending_events: list[dict[str, Any]] = []
+        self._recent: deque[dict[str, Any]] = deque(maxlen=RECENT_NPS)
+        self._counts = {"positive": 0, "negative": 0, "unteachable": 0, "person": 0}
+        self._history: dict[str, deque[tuple[int, int, float]]] = {
+            u: deque(maxlen=HISTORY) for u in UNITS
+        }
+        self._p_now: tuple[int, np.ndarray] | None = None
+        self._scene = self.loop.begin(seed, start_layout(env))
+        self._new_visit(env, autopilot)
+        self._note_history()
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def model(self) -> AARA:
+        """The model being taught (``load`` replaces it)."""
+        return self.loop.model
+
+    @property
+    def t(self) -> int:
+        """Time-steps made in this session."""
+        return self.loop.t
+
+    @property
+    def scene(self) -> SceneState:
+        """What a person at the table sees now."""
+        return self._scene
+
+    # ------------------------------------------------------------------ stepping
+    def step(self) -> None:
+        """One time-step: the NPs decided since the last one, the model, the world, the
+        record; then the tutor (the autopilot, if on) watches the table."""
+        loop = self.loop
+        nps = dict(self._pending)
+        events = {e["unit"]: e for e in self._pending_events}
+        for ev in self.human.take():  # the person's presses win over the autopilot's
+            nps[ev["unit"]] = ev["n"]
+            events[ev["unit"]] = ev
+        self._pending, self._pending_events = {}, []
+        scene, done = loop.step(nps, list(events.values()))
+        visit = self.visits[-1]
+        for ev in done:
+            self._count_np(ev, visit)
+            if ev["kind"] == "unteachable" and self.autopilot and ev.get("reason") != "person":
+                self.scripted.unteachable(ev["unit"], [])
+        if self.autopilot:
+            fb = self.scripted.watch(scene)
+            if fb.actions:
+                loop.tutor_acts(fb.actions)
+                scene = self.world.scene()
+                self.scripted.look(scene)
+        else:
+            fb = self.human.watch(scene)
+        loop.record(scene, fb)
+        visit.steps += 1
+        self._scene = scene
+        if self.autopilot:
+            self._pending = dict(fb.nps)
+            self._pending_events = [e for e in fb.events if e["kind"] == "np"]
+        for ev in fb.events:
+            if ev["kind"] == "trial_end":
+                loop.event({**ev, "t": loop.t - 1, "visit": len(self.visits) - 1})
+                visit.trials += 1
+                visit.trials_reset += ev["outcome"] == "reset"
+                visit.np_free_trials += bool(ev["np_free"])
+                loop.context["trial"] += 1
+        self.version += 1
+        self._note_history()
+        if loop.t % self.save_every == 0:
+            self.checkpoint()
+
+    def _count_np(self, ev: dict[str, Any], visit: VisitRecord) -> None:
+        if ev["kind"] == "unteachable":
+            visit.unteachable += 1
+            self._counts["unteachable"] += 1
+        elif ev["n"] > 0:
+            visit.np_positive += 1
+            self._counts["positive"] += 1
+        else:
+            visit.np_negative += 1
+            self._counts["negative"] += 1
+        if ev.get("reason") == "person":
+            self._counts["person"] += 1
+        keys = ("t", "unit", "n", "kind", "reason", "situation", "state", "appropriate")
+        self._recent.append({k: ev.get(k) for k in keys})
+
+    def _note_history(self) -> None:
+        for name in UNITS:
+            u = self.model.unit(name)
+            self._history[name].append((self.loop.t, u.state_index, round(u.lability, 4)))
+
+    # ------------------------------------------------------------------ commands
+    def execute(self, command: Command | Mapping[str, Any] | str) -> dict[str, Any]:
+        """Carry out one command; returns the reply ``{"ok": True, ...}``.
+
+        Raises
+        ------
+        CommandError
+            A malformed command, or one the world or the session cannot carry out now
+            (e.g. a ball put into a hand that is not open at POS5); nothing changed.
+        """
+        cmd = command if isinstance(command, Command) else parse_command(command)
+        if self.closed:
+            raise CommandError("the session has ended")
+        reply = getattr(self, f"_cmd_{cmd.cmd}")(**cmd.args) or {}
+        self.version += 1
+        out: dict[str, Any] = {"ok": True, "cmd": cmd.cmd, **reply}
+        if cmd.id is not None:
+            out["id"] = cmd.id
+        return out
+
+    def _cmd_np(self, unit: str, n: float) -> dict[str, Any]:
+        self.human.press(unit, n, self._scene, trial=self.loop.context.get("trial"))
+        return {"unit": unit, "n": n, "at": self.loop.t}
+
+    def _cmd_put(self, ball: str, where: str) -> dict[str, Any]:
+        scene = self._scene
+        other = next(b for b in BALLS if b != ball)
+        other_where = scene.balls[other].where
+        if where in ("POS1", "POS3") and other_where == where:
+            raise CommandError(f"{where} is taken by the {other} ball")
+        if where == "hand":
+            if scene.hand.holding is not None or other_where == "POS5":
+                raise CommandError("the hand is not empty")
+            if not (
+                scene.arm.target == "POS5" and scene.arm.settled and scene.hand.state == "open"
+            ):
+                raise CommandError(
+                    "a ball can be put into the hand only while the arm is at POS5 with "
+                    "the hand open"
+                )
+        self._person_acts(TutorAction("put", ball, where))
+        return {"ball": ball, "where": where}
+
+    def _cmd_remove(self, ball: str) -> dict[str, Any]:
+        if self._scene.balls[ball].where == "out":
+            raise CommandError(f"the {ball} ball is not on the table")
+        self._person_acts(TutorAction("remove", ball))
+        return {"ball": ball}
+
+    def _person_acts(self, action: TutorAction) -> None:
+        try:
+            self.world.tutor_act(action)
+        except ValueError as exc:
+            raise CommandError(str(exc)) from None
+        self._scene = self.world.scene()
+        (self.scripted if self.autopilot else self.human).look(self._scene)
+        self.loop.event(
+            {
+                "kind": "tutor_action",
+                "by": "person",
+                "t": self.loop.t,
+                "visit": len(self.visits) - 1,
+                "action": action.kind,
+                "ball": action.ball,
+                "where": action.where,
+            }
+        )
+
+    def _cmd_reset(self, env: str | None = None) -> dict[str, Any]:
+        env = env or self.env
+        self.human.clear()
+        self._pending, self._pending_events = {}, []
+        self._scene = self.loop.begin(self.seed, start_layout(env))
+        self.loop.event(
+            {"kind": "reset", "by": "person", "t": self.loop.t, "visit": len(self.visits) - 1}
+        )
+        if env != self.env:
+            self._new_visit(env, self.autopilot)
+        else:
+            self.loop.context["trial"] += 1
+            if self.autopilot:  # the world's clock restarted: the tutor starts afresh
+                self._autopilot_acts(self.scripted.begin_visit(env, self._scene))
+        return {"env": env}
+
+    def _cmd_pause(self) -> dict[str, Any]:
+        self.paused = True
+        self.checkpoint()
+        return {"paused": True}
+
+    def _cmd_resume(self) -> dict[str, Any]:
+        self.paused = False
+        self.error = None
+        return {"paused": False}
+
+    def _cmd_step(self, n: int = 1) -> dict[str, Any]:
+        self.paused = True
+        for _ in range(n):
+            self.step()
+        return {"t": self.loop.t, "paused": True}
+
+    def _cmd_speed(self, value: float | None) -> dict[str, Any]:
+        self.speed = value
+        return {"speed": "max" if value is None else value}
+
+    def _cmd_autopilot(self, on: bool, env: str | None = None) -> dict[str, Any]:
+        env = env or self.env
+        if on != self.autopilot or env != self.env:
+            self._new_visit(env, on)
+        return {"autopilot": on, "env": env}
+
+    def _cmd_save(self, path: str | None = None) -> dict[str, Any]:
+        if path is None:
+            target = self.folder / "models" / f"model-t{self.loop.t:06d}.npz"
+            target.parent.mkdir(parents=True, exist_ok=True)
+        else:
+            target = Path(path).expanduser()
+            if not target.parent.is_dir():
+                raise CommandError(f"cannot save to {target}: no folder {target.parent}")
+        try:
+            saved = self.model.save(target)
+        except OSError as exc:
+            raise CommandError(f"cannot save to {target}: {exc}") from None
+        saved = saved.resolve()
+        self.saved.append(str(saved))
+        self.loop.event(
+            {"kind": "model_saved", "t": self.loop.t, "path": str(saved), "model_t": self.model.t}
+        )
+        return {"path": str(saved)}
+
+    def _cmd_load(self, path: str) -> dict[str, Any]:
+        source = Path(path).expanduser()
+        try:
+            model = AARA.load(source)
+        except (OSError, ValueError) as exc:
+            raise CommandError(f"cannot load {source}: {exc}") from None
+        try:
+            check_model(model, self.perception.n_elements)
+        except ValueError as exc:
+            raise CommandError(f"cannot load {source}: {exc}") from None
+        old = self.loop
+        loop = Loop(self.world, self.perception, model, self.writer)
+        loop.t, loop.associated, loop.context, loop.p = old.t, old.associated, old.context, old.p
+        self.loop = loop
+        self.human.clear()
+        self._pending, self._pending_events = {}, []
+        self.world.act(model.states)
+        self._scene = self.world.scene()
+        self.loop.event(
+            {
+                "kind": "model_loaded",
+                "t": loop.t,
+                "path": str(source.resolve()),
+                "model_t": model.t,
+                "model_seed": model.seed,
+            }
+        )
+        self._note_history()
+        return {"path": str(source.resolve()), "model_t": model.t}
+
+    # ------------------------------------------------------------------ visits
+    def _new_visit(self, env: str, autopilot: bool) -> None:
+        """End the visit in progress (if any) and start one of ``env``."""
+        if self.visits and self.visits[-1].steps == 0 and self.loop.t == self.visits[-1].start:
+            # nothing happened in it (e.g. the autopilot switched on at once): replace it
+            gone = self.visits.pop()
+            self._occurrences[gone.env] -= 1
+            self.loop.event({"kind": "visit_dropped", "t": self.loop.t, "visit": len(self.visits)})
+        elif self.visits:
+            self._end_visit()
+        self.env, self.autopilot = env, autopilot
+        self._pending, self._pending_events = {}, []
+        occ = self._occurrences[env] = self._occurrences.get(env, 0) + 1
+        vi = len(self.visits)
+        phase = "autopilot" if autopilot else "person"
+        self.visits.append(VisitRecord(env, occ, phase, start=self.loop.t))
+        self.loop.context = {"visit": vi, "env": env, "occurrence": occ, "trial": 1}
+        self.human.begin_visit(env, self._scene)
+        self.loop.event(
+            {
+                "kind": "visit_start",
+                "t": self.loop.t,
+                "visit": vi,
+                "env": env,
+                "occurrence": occ,
+                "phase": phase,
+            }
+        )
+        if autopilot:
+            self._autopilot_acts(self.scripted.begin_visit(env, self._scene))
+
+    def _autopilot_acts(self, actions: list[TutorAction]) -> None:
+        if actions:
+            self.loop.tutor_acts(actions)
+            self._scene = self.world.scene()
+            self.scripted.look(self._scene)
+
+    def _end_visit(self) -> None:
+        v = self.visits[-1]
+        self.loop.event(
+            {"kind": "visit_end", "t": self.loop.t, "visit": len(self.visits) - 1, **v.to_dict()}
+        )
+
+    # ------------------------------------------------------------------ the record
+    def summary(self, status: str = "running") -> dict[str, Any]:
+        """The totals, like ``aara demo``'s ``summary.json``."""
+        visits = [v.to_dict() for v in self.visits]
+        npos = sum(v.np_positive for v in self.visits)
+        nneg = sum(v.np_negative for v in self.visits)
+        revisit = sum(v.np_positive + v.np_negative for v in self.visits if v.occurrence > 1)
+        return {
+            "status": status,
+            "seed": self.seed,
+            "model_seed": self.model.seed,
+            "tutor": "interactive",
+            "visits": visits,
+            "totals": {
+                "steps": self.loop.t,
+                "np_positive": npos,
+                "np_negative": nneg,
+                "np_total": npos + nneg,
+                "np_person": self._counts["person"],
+                "revisit_nps": revisit,
+                "associated_elements": len(self.loop.associated),
+                "unteachable": sum(v.unteachable for v in self.visits),
+                "trials": sum(v.trials for v in self.visits),
+                "trials_reset": sum(v.trials_reset for v in self.visits),
+                "model_steps": self.model.t,
+                "wall_time_s": round(time.perf_counter() - self._t0, 2),
+            },
+            "associated_elements": sorted(self.loop.associated),
+            "paper": PAPER,
+        }
+
+    def checkpoint(self, status: str = "running") -> None:
+        """Write the buffered rows, the summary and the model to the run folder."""
+        self.writer.flush()
+        self.writer.summary(self.summary(status))
+        self.loop.save_model()
+
+    def close(self, status: str = "stopped") -> None:
+        """End the session: the last rows, the summary, the model; release the world."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self._end_visit()
+            self.writer.close()
+            self.writer.summary(self.summary(status))
+            self.loop.save_model()
+        finally:
+            self.world.close()
+
+    def __enter__(self) -> TeachSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ views
+    def abstractions_now(self) -> np.ndarray:
+        """p of what the robot sees now (the eye image of :meth:`eye_jpeg`)."""
+        if self._p_now is None or self._p_now[0] != self.version:
+            self._p_now = (self.version, np.asarray(self.perception(self.world.observe())))
+        return self._p_now[1]
+
+    def state(self) -> dict[str, Any]:
+        """Everything the page shows, as JSON-ready data (nothing of it is needed to
+        teach: a person sees the table; the model's side is shown to explain it)."""
+        scene = self._scene
+        sit = classify(self.env, scene)
+        p = self.abstractions_now()
+        nz = np.flatnonzero(p)
+        pending = {**self._pending, **self.human.queued}
+        units = {}
+        for name, states in self.model.units.items():
+            u = self.model.unit(name)
+            hist = self._history[name]
+            units[name] = {
+                "states": list(states),
+                "state": u.state,
+                "index": u.state_index,
+                "lability": round(u.lability, 5),
+                "activations": [round(a, 4) for a in u.activations.tolist()],
+                "target": _target(scene, name),
+                "moving": not scene.arm.settled if name == "arm" else scene.hand.state == "moving",
+                "appropriate": sit.appropriate(name),
+                "pending": pending.get(name),
+                "history": {
+                    "t": [h[0] for h in hist],
+                    "index": [h[1] for h in hist],
+                    "lability": [h[2] for h in hist],
+                },
+            }
+        return {
+            "t": self.loop.t,
+            "time": round(scene.time, 2),
+            "paused": self.paused,
+            "speed": "max" if self.speed is None else self.speed,
+            "autopilot": self.autopilot,
+            "env": self.env,
+            "situation": sit.name,
+            "visit": len(self.visits) - 1,
+            "trial": self.loop.context.get("trial"),
+            "units": units,
+            "elements": {
+                "n": int(p.size),
+                "idx": nz.tolist(),
+                "val": [round(v, 3) for v in p[nz].tolist()],
+                "alpha": self.model.params.alpha,
+                "associated": sorted(self.loop.associated),
+            },
+            "nps": list(self._recent),
+            "np_counts": dict(self._counts),
+            "scene": {
+                "balls": {
+                    b: {
+                        "where": s.where,
+                        "position": [round(x, 4) for x in s.position],
+                    }
+                    for b, s in scene.balls.items()
+                },
+                "arm": asdict(scene.arm),
+                "hand": asdict(scene.hand),
+                "still": scene.still,
+            },
+            "model": {
+                "t": self.model.t,
+                "seed": self.model.seed,
+                "rule": self.model.params.rule,
+            },
+            "run": str(self.folder),
+            "world": self.world.info.name,
+            "saved": self.saved[-5:],
+            "error": self.error,
+        }
+
+    def eye_jpeg(self) -> bytes:
+        """The right eye's image now, as JPEG."""
+        return _jpeg(self.world.observe().image)
+
+    def scene_jpeg(self) -> bytes | None:
+        """The scene view for people now, as JPEG (None: the world has none)."""
+        try:
+            return _jpeg(self.world.render(), quality=80)
+        except NotImplementedError:
+            return None
+
+
+def _versions() -> dict[str, str]:
+    from importlib import metadata
+
+    from aara.experiment.run import versions
+
+    out = versions()
+    for pkg in ("fastapi", "uvicorn", "websockets", "pillow"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+# --------------------------------------------------------------------------- the thread
+@dataclass(frozen=True)
+class Frame:
+    """One published view of the session.
+
+    Attributes
+    ----------
+    version : int
+        Grows with every frame.
+    state : dict
+        :meth:`TeachSession.state`, with ``rate`` (time-steps per second of wall time,
+        measured) and ``viewers``.
+    state_json : str
+        ``state`` as JSON text.
+    eye, scene : bytes or None
+        The latest JPEG images (None until a viewer wanted them).
+    eye_t, scene_t : int
+        The time-step each image shows (-1: none yet).
+    eye_b64, scene_b64 : str
+        The images in base64 (empty: none).
+    """
+
+    version: int
+    state: dict[str, Any]
+    state_json: str
+    eye: bytes | None = None
+    eye_t: int = -1
+    eye_b64: str = ""
+    scene: bytes | None = None
+    scene_t: int = -1
+    scene_b64: str = ""
+
+    def message(self, with_scene: bool = True) -> str:
+        """The websocket message of this frame (JSON text)."""
+        parts = [f'{{"type":"frame","version":{self.version},"state":{self.state_json}']
+        if self.eye_b64:
+            parts.append(f',"eye_t":{self.eye_t},"eye":"{self.eye_b64}"')
+        if with_scene and self.scene_b64:
+            parts.append(f',"scene_t":{self.scene_t},"scene":"{self.scene_b64}"')
+        parts.append("}")
+        return "".join(parts)
+
+
+class SessionRunner:
+    """Runs a :class:`TeachSession` in its own thread, at robot speed.
+
+    Parameters
+    ----------
+    factory : callable
+        Makes the session; called in the runner's thread (the renderers of MuJoCo belong
+        to the thread that makes them).
+    fps : float
+        Frames published per second of wall time (at most).
+    scene_fps : float
+        Scene views rendered per second (the costly image).
+
+    Notes
+    -----
+    Only the runner's thread touches the session. :meth:`submit` (any thread) parses the
+    command at once (a malformed one is answered at once and never queued) and queues it;
+    the thread carries it out between two time-steps and answers through the returned
+    future. Images are made only while someone watches (:meth:`add_viewer`, or a recent
+    :meth:`want_images`).
+    """
+
+    def __init__(
+        self, factory: Callable[[], TeachSession], fps: float = 10.0, scene_fps: float = 5.0
+    ) -> None:
+        if not (fps > 0 and scene_fps > 0):
+            raise ValueError("fps and scene_fps must be > 0")
+        self._factory = factory
+        self.fps, self.scene_fps = float(fps), float(scene_fps)
+        self._queue: queue.Queue[tuple[Command, Future]] = queue.Queue()
+        self._lock = threading.Lock()
+        self._frame: Frame | None = None
+        self._ready = threading.Event()
+        self._stopping = threading.Event()
+        self._done = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._startup_error: BaseException | None = None
+        self._running = False
+        self._viewers = 0
+        self._want_images_until = 0.0
+        self._force = False
+        self._step_times: deque[float] = deque(maxlen=400)
+        self._eye_version = self._scene_version = -1
+        self._next_scene = 0.0
+        self.folder: Path | None = None
+        self.status = "not started"
+
+    # ------------------------------------------------------------------ control
+    def start(self, timeout: float = 120.0) -> SessionRunner:
+        """Make the session (in the thread) and start it; re-raises its construction
+        error. Returns self."""
+        if self._thread is not None:
+            return self
+        self._thread = threading.Thread(target=self._run, name="aara-teach-session", daemon=True)
+        self._thread.start()
+        if not self._ready.wait(timeout):
+            raise TimeoutError("the teaching session did not start in time")
+        if self._startup_error is not None:
+            raise self._startup_error
+        return self
+
+    def stop(self, timeout: float = 60.0) -> None:
+        """Stop the thread; the session writes its record and closes. Idempotent."""
+        self._stopping.set()
+        if self._thread is not None and self._thread.is_alive():
+            self._thread.join(timeout)
+
+    @property
+    def running(self) -> bool:
+        return self._running
+
+    def submit(self, msg: Any) -> Future:
+        """Queue a command (a dict or its JSON text); the future gives the reply,
+        ``{"ok": True, ...}`` or ``{"ok": False, "error": ...}``. Never raises."""
+        fut: Future = Future()
+        try:
+            cmd = parse_command(msg)
+        except CommandError as exc:
+            fut.set_result(_error_reply(str(exc), msg))
+            return fut
+        if not self._running:
+            fut.set_result(_error_reply("the teaching session is not running", msg))
+            return fut
+        self._queue.put((cmd, fut))
+        if not self._running:  # stopped meanwhile: answer what is left
+            self._fail_pending()
+        return fut
+
+    def command(self, msg: Any, timeout: float = 60.0) -> dict[str, Any]:
+        """:meth:`submit` and wait for the reply."""
+        return self.submit(msg).result(timeout)
+
+    @property
+    def frame(self) -> Frame | None:
+        """The latest frame (None before the session started)."""
+        with self._lock:
+            return self._frame
+
+    def add_viewer(self) -> None:
+        """Someone watches: frames carry images from now on."""
+        with self._lock:
+            self._viewers += 1
+            self._force = True
+
+    def remove_viewer(self) -> None:
+        with self._lock:
+            self._viewers = max(0, self._viewers - 1)
+
+    def want_images(self, seconds: float = 5.0) -> None:
+        """Make images for the next ``seconds`` even with no viewer (the REST images)."""
+        with self._lock:
+            self._want_images_until = max(self._want_images_until, time.monotonic() + seconds)
+            self._force = True
+
+    @property
+    def viewers(self) -> int:
+        with self._lock:
+            return self._viewers
+
+    # ------------------------------------------------------------------ the thread
+    def _run(self) -> None:
+        try:
+            session = self._factory()
+        except BaseException as exc:
+            self._startup_error = exc
+            self._ready.set()
+            self._done.set()
+            return
+        self.folder = session.folder
+        self.status = "running"
+        self._running = True
+        status = "stopped"
+        try:
+            self._publish(session, force=True)
+            self._ready.set()
+            self._main(session)
+        except BaseException as exc:
+            status = f"crashed: {type(exc).__name__}: {exc}"
+            traceback.print_exc()
+        finally:
+            self._running = False
+            self._fail_pending()
+            try:
+                session.close(status)
+            except Exception:
+                traceback.print_exc()
+            self.status = status
+            self._ready.set()
+            self._done.set()
+
+    def _main(self, s: TeachSession) -> None:
+        frame_dt = 1.0 / self.fps
+        now = time.monotonic()
+        next_step = now
+        next_frame = now + frame_dt
+        published = s.version
+        while not self._stopping.is_set():
+            now = time.monotonic()
+            if s.paused:
+                wait = next_frame - now
+            elif s.speed is None:
+                wait = 0.0
+            else:
+                wait = min(next_step, next_frame) - now
+            changed = self._drain(s, min(max(wait, 0.0), 0.05))
+            now = time.monotonic()
+            if changed and s.speed is not None:
+                next_step = min(next_step, now + 1.0 / (STEP_RATE * s.speed))
+            if s.paused or s.error:
+                next_step = now
+            elif s.speed is None:
+                self._step(s)
+            elif now >= next_step:
+                self._step(s)
+                next_step += 1.0 / (STEP_RATE * s.speed)
+                if now - next_step > 0.25:  # fell behind (a slow step): do not burst
+                    next_step = now
+            now = time.monotonic()
+            with self._lock:
+                force, self._force = self._force, False
+            due = now >= next_frame
+            if force or (due and s.version != published) or (due and self._scene_stale(s)):
+                self._publish(s, force=force)
+                published = s.version
+                next_frame = now + frame_dt
+
+    def _drain(self, s: TeachSession, timeout: float) -> bool:
+        """Carry out the queued commands (waiting up to ``timeout`` for the first)."""
+        changed = False
+        block = timeout > 0
+        while True:
+            try:
+                cmd, fut = self._queue.get(block, timeout) if block else self._queue.get_nowait()
+            except queue.Empty:
+                return changed
+            block = False
+            if fut.set_running_or_notify_cancel():
+                try:
+                    reply = s.execute(cmd)
+                except CommandError as exc:
+                    reply = _error_reply(str(exc), cmd)
+                except Exception as exc:  # a bug: say so, keep the session going
+                    traceback.print_exc()
+                    reply = _error_reply(f"internal error: {type(exc).__name__}: {exc}", cmd)
+                if reply["ok"]:
+                    changed = True
+                    self._publish(s)
+                fut.set_result(reply)
+
+    def _step(self, s: TeachSession) -> None:
+        try:
+            s.step()
+        except Exception as exc:
+            traceback.print_exc()
+            s.error = f"{type(exc).__name__}: {exc}"
+            s.paused = True
+            s.version += 1
+            s.loop.event({"kind": "error", "t": s.t, "error": s.error})
+            return
+        self._step_times.append(time.monotonic())
+
+    def _rate(self, now: float) -> float:
+        times = [x for x in self._step_times if now - x <= 2.0]
+        if len(times) < 2 or now - times[-1] > 1.0:
+            return 0.0
+        return round((len(times) - 1) / (times[-1] - times[0]), 1)
+
+    def _images_wanted(self, now: float) -> bool:
+        with self._lock:
+            return self._viewers > 0 or now < self._want_images_until
+
+    def _scene_stale(self, s: TeachSession) -> bool:
+        return (
+            self._images_wanted(time.monotonic())
+            and self._scene_version != s.version
+            and time.monotonic() >= self._next_scene
+        )
+
+    def _publish(self, s: TeachSession, force: bool = False) -> None:
+        """Publish the session's state, with fresh images if someone watches: the eye
+        whenever the session changed, the scene view at most ``scene_fps`` times a second."""
+        now = time.monotonic()
+        state = s.state()
+        state["rate"] = self._rate(now)
+        state["viewers"] = self.viewers
+        prev = self._frame
+        eye, eye_t, eye_b64 = (prev.eye, prev.eye_t, prev.eye_b64) if prev else (None, -1, "")
+        scene, scene_t, scene_b64 = (
+            (prev.scene, prev.scene_t, prev.scene_b64) if prev else (None, -1, "")
+        )
+        if self._images_wanted(now):
+            if eye is None or self._eye_version != s.version or force:
+                eye, eye_t, self._eye_version = s.eye_jpeg(), s.t, s.version
+                eye_b64 = base64.b64encode(eye).decode("ascii")
+            if self._scene_version != s.version and (now >= self._next_scene or force):
+                img = s.scene_jpeg()
+                if img is not None:
+                    scene, scene_t = img, s.t
+                    scene_b64 = base64.b64encode(img).decode("ascii")
+                self._scene_version = s.version
+                self._next_scene = now + 1.0 / self.scene_fps
+        frame = Frame(
+            version=(prev.version + 1) if prev else 1,
+            state=state,
+            state_json=json.dumps(state, separators=(",", ":")),
+            eye=eye,
+            eye_t=eye_t,
+            eye_b64=eye_b64,
+            scene=scene,
+            scene_t=scene_t,
+            scene_b64=scene_b64,
+        )
+        with self._lock:
+            self._frame = frame
+
+    def _fail_pending(self, why: str = "the teaching session has stopped") -> None:
+        while True:
+            try:
+                cmd, fut = self._queue.get_nowait()
+            except queue.Empty:
+                return
+            if fut.set_running_or_notify_cancel():
+                fut.set_result(_error_reply(why, cmd))
+
+
+def _error_reply(error: str, msg: Any = None) -> dict[str, Any]:
+    out: dict[str, Any] = {"ok": False, "error": error}
+    ident = msg.id if isinstance(msg, Command) else None
+    if isinstance(msg, dict):
+        ident = msg.get("id")
+    if isinstance(ident, str | int | float) and not isinstance(ident, bool):
+        out["id"] = ident
+    return out
