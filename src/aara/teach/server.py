@@ -141,11 +141,9 @@ def create_app(runner: SessionRunner, manage: bool = True):
             while True:
                 frame = runner.frame
                 if frame is not None and frame.version != sent:
-                    new_scene = frame.scene_t != scene_sent or sent < 0
+                    new_scene = frame.scene_serial != scene_sent
                     await send(frame.message(with_scene=new_scene))
-                    sent = frame.version
-                    if new_scene:
-                        scene_sent = frame.scene_t
+                    sent, scene_sent = frame.version, frame.scene_serial
                 await asyncio.sleep(PUSH_POLL)
 
         pusher = asyncio.create_task(push())
@@ -249,9 +247,6 @@ def main(argv: list[str] | None = None) -> int:
     except ImportError:
         print(f"error: {_MISSING_EXTRA}", file=sys.stderr)
         return 2
-    if args.load and not Path(args.load).is_file():
-        print(f"error: --load: no such file {args.load}", file=sys.stderr)
-        return 2
     if not _is_loopback(args.host):
         print(
             f"WARNING: serving on {args.host}, not this machine only: anyone who can reach "
@@ -259,6 +254,9 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
             flush=True,
         )
+    if args.load and not Path(args.load).is_file():
+        print(f"error: --load: no such file {args.load}", file=sys.stderr)
+        return 2
     try:
         sock = _bind(args.host, args.port)
     except OSError as exc:

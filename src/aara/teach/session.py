@@ -952,6 +952,8 @@ class Frame:
         The latest JPEG images (None until a viewer wanted them).
     eye_t, scene_t : int
         The time-step each image shows (-1: none yet).
+    scene_serial : int
+        Grows with every scene view rendered (a viewer sends each one once).
     eye_b64, scene_b64 : str
         The images in base64 (empty: none).
     """
@@ -965,6 +967,7 @@ class Frame:
     scene: bytes | None = None
     scene_t: int = -1
     scene_b64: str = ""
+    scene_serial: int = 0
 
     def message(self, with_scene: bool = True) -> str:
         """The websocket message of this frame (JSON text)."""
@@ -1227,6 +1230,7 @@ class SessionRunner:
         scene, scene_t, scene_b64 = (
             (prev.scene, prev.scene_t, prev.scene_b64) if prev else (None, -1, "")
         )
+        serial = prev.scene_serial if prev else 0
         if self._images_wanted(now):
             if eye is None or self._eye_version != s.version or force:
                 eye, eye_t, self._eye_version = s.eye_jpeg(), s.t, s.version
@@ -1234,7 +1238,7 @@ class SessionRunner:
             if self._scene_version != s.version and (now >= self._next_scene or force):
                 img = s.scene_jpeg()
                 if img is not None:
-                    scene, scene_t = img, s.t
+                    scene, scene_t, serial = img, s.t, serial + 1
                     scene_b64 = base64.b64encode(img).decode("ascii")
                 self._scene_version = s.version
                 self._next_scene = now + 1.0 / self.scene_fps
@@ -1248,6 +1252,7 @@ class SessionRunner:
             scene=scene,
             scene_t=scene_t,
             scene_b64=scene_b64,
+            scene_serial=serial,
         )
         with self._lock:
             self._frame = frame
@@ -1263,10 +1268,17 @@ class SessionRunner:
 
 
 def _error_reply(error: str, msg: Any = None) -> dict[str, Any]:
+    """``{"ok": False, "error": ...}``, with the ``"id"`` of ``msg`` if it has a usable one."""
     out: dict[str, Any] = {"ok": False, "error": error}
-    ident = msg.id if isinstance(msg, Command) else None
-    if isinstance(msg, dict):
-        ident = msg.get("id")
-    if isinstance(ident, str | int | float) and not isinstance(ident, bool):
+    if isinstance(msg, Command):
+        ident = msg.id
+    else:
+        if isinstance(msg, str | bytes | bytearray):
+            try:
+                msg = json.loads(msg)
+            except ValueError:
+                msg = None
+        ident = msg.get("id") if isinstance(msg, dict) else None
+    if isinstance(ident, str) or _is_number(ident):
         out["id"] = ident
     return out
