@@ -1202,7 +1202,7 @@ class SessionRunner:
         self._step_times.append(time.monotonic())
 
     def _rate(self, now: float) -> float:
-        times = [x for x in self._step_times if now - x <= 2.0]
+        times = [x for x in self._step_times if now - x <= 1.5]
         if len(times) < 2 or now - times[-1] > 1.0:
             return 0.0
         return round((len(times) - 1) / (times[-1] - times[0]), 1)

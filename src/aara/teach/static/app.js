@@ -260,7 +260,7 @@ function drawSpark(name, u, s) {
 }
 
 // ------------------------------------------------------------------ elements
-const EL = { cell: 10, gap: 12, top: 26 };
+const EL = { cell: 9, gap: 12, top: 26 };
 
 function drawElements(s) {
   const cv = $("elements"), ctx = cv.getContext("2d");
