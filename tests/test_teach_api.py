@@ -28,6 +28,7 @@ from aara.world.base import UNITS
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 JPEG = b"\xff\xd8\xff"
+WS = "ws://127.0.0.1:8000/ws"
 
 
 def make_client(folder: Path, paused: bool = True, model: AARA | None = None):
@@ -36,7 +37,7 @@ def make_client(folder: Path, paused: bool = True, model: AARA | None = None):
         s.paused = paused
         return s
 
-    return TestClient(create_app(SessionRunner(factory)))
+    return TestClient(create_app(SessionRunner(factory)), base_url="http://127.0.0.1:8000")
 
 
 @pytest.fixture
@@ -238,7 +239,7 @@ def receive_frame(ws, predicate=lambda m: True) -> dict:
 
 
 def test_websocket_frames_commands_and_bad_messages(client) -> None:
-    with client.websocket_connect("/ws") as ws:
+    with client.websocket_connect(WS) as ws:
         frame = receive_frame(ws, lambda m: "eye" in m and "scene" in m)
         assert base64.b64decode(frame["eye"]).startswith(JPEG)
         assert base64.b64decode(frame["scene"]).startswith(JPEG)
@@ -274,7 +275,7 @@ def test_websocket_frames_commands_and_bad_messages(client) -> None:
 def test_many_viewers_and_disconnects_never_stop_the_run(client) -> None:
     post(client, {"cmd": "speed", "value": 20})
     post(client, {"cmd": "resume"})
-    with client.websocket_connect("/ws") as a, client.websocket_connect("/ws") as b:
+    with client.websocket_connect(WS) as a, client.websocket_connect(WS) as b:
         fa = receive_frame(a, lambda m: "eye" in m)
         fb = receive_frame(b, lambda m: "eye" in m)
         wait_for(lambda: state(client)["viewers"] == 2, what="two viewers")
@@ -286,7 +287,7 @@ def test_many_viewers_and_disconnects_never_stop_the_run(client) -> None:
     wait_for(lambda: state(client)["viewers"] == 0, what="no viewers")
     t = state(client)["t"]
     wait_for(lambda: state(client)["t"] > t + 10, what="steps without viewers")
-    with client.websocket_connect("/ws") as c:
+    with client.websocket_connect(WS) as c:
         frame = receive_frame(c, lambda m: "eye" in m and "scene" in m)
         assert frame["state"]["t"] > t
 
@@ -296,6 +297,26 @@ def test_images_over_rest(client) -> None:
         r = client.get(path)
         assert r.status_code == 200 and r.headers["content-type"] == "image/jpeg"
         assert r.content.startswith(JPEG)
+
+
+def test_other_sites_cannot_drive_the_robot(client) -> None:
+    from starlette.websockets import WebSocketDisconnect
+
+    evil = {"Origin": "http://evil.example"}
+    r = client.post("/api/command", json={"cmd": "resume"}, headers=evil)
+    assert r.status_code == 403 and "evil.example" in r.json()["error"]
+    assert state(client)["paused"]
+    rebound = {"Host": "evil.example:8000"}
+    assert client.get("/api/state", headers=rebound).status_code == 403
+    assert client.get("/", headers=rebound).status_code == 403
+    with pytest.raises(WebSocketDisconnect):
+        with client.websocket_connect(WS, headers=evil) as ws:
+            ws.receive_json()
+    # the page's own origin is fine
+    own = {"Origin": "http://127.0.0.1:8000"}
+    assert client.post("/api/command", json={"cmd": "step"}, headers=own).json()["ok"]
+    with client.websocket_connect(WS, headers=own) as ws:
+        assert ws.receive_json()["type"] == "frame"
 
 
 # --------------------------------------------------------------------------- command line

@@ -36,6 +36,7 @@ import threading
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 from aara.teach.session import (
     MAX_SPEED,
@@ -58,7 +59,56 @@ _MISSING_EXTRA = (
 )
 
 
-def create_app(runner: SessionRunner, manage: bool = True):
+class LocalOnly:
+    """ASGI middleware: refuse requests another web site could make through the browser.
+
+    - The ``Host`` header must name this machine (``127.0.0.1``, ``localhost``, ``::1``)
+      unless ``any_host`` (a server on another interface): a page of another site whose
+      name was made to point here (DNS rebinding) is refused.
+    - A websocket, and a POST, from a page (``Origin`` header) must come from this
+      server's own page: another site open in the same browser cannot drive the robot
+      or save and load model files.
+    """
+
+    def __init__(self, app: Any, any_host: bool = False) -> None:
+        self.app, self.any_host = app, any_host
+
+    async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
+        if scope["type"] in ("http", "websocket"):
+            headers = {
+                k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope["headers"]
+            }
+            why = _refusal(
+                headers,
+                self.any_host,
+                scope["type"] == "websocket" or (scope.get("method") not in ("GET", "HEAD")),
+            )
+            if why:
+                if scope["type"] == "websocket":
+                    await send({"type": "websocket.close", "code": 1008, "reason": why})
+                    return
+                from fastapi.responses import JSONResponse
+
+                await JSONResponse({"ok": False, "error": why}, status_code=403)(
+                    scope, receive, send
+                )
+                return
+        await self.app(scope, receive, send)
+
+
+def _refusal(headers: dict[str, str], any_host: bool, check_origin: bool) -> str:
+    """Why a request is refused ("" if it is not); see :class:`LocalOnly`."""
+    host = headers.get("host", "")
+    name = host.rsplit("]", 1)[0].lstrip("[") if host.startswith("[") else host.split(":")[0]
+    if not any_host and not _is_loopback(name):
+        return f"this server answers only to this machine's names, not {host!r}"
+    origin = headers.get("origin")
+    if check_origin and origin is not None and urlsplit(origin).netloc != host:
+        return f"a page from {origin!r} may not drive this robot"
+    return ""
+
+
+def create_app(runner: SessionRunner, manage: bool = True, any_host: bool = False):
     """The FastAPI app around ``runner``.
 
     Parameters
@@ -67,6 +117,9 @@ def create_app(runner: SessionRunner, manage: bool = True):
     manage : bool
         Start the runner when the app starts (if not yet started) and stop it when the
         app shuts down (the session then writes its record).
+    any_host : bool
+        Answer requests to any host name (a server on a non-loopback interface); see
+        :class:`LocalOnly`.
     """
     from fastapi import FastAPI, Request, WebSocket, WebSocketDisconnect
     from fastapi.responses import FileResponse, JSONResponse, Response
@@ -84,6 +137,7 @@ def create_app(runner: SessionRunner, manage: bool = True):
 
     app = FastAPI(title="aara teach", lifespan=lifespan, docs_url=None, redoc_url=None)
     app.state.runner = runner
+    app.add_middleware(LocalOnly, any_host=any_host)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
     no_cache = {"Cache-Control": "no-store"}
 
@@ -289,7 +343,8 @@ def main(argv: list[str] | None = None) -> int:
     host, port = sock.getsockname()[:2]
     shown = f"[{host}]" if ":" in host else host
     url = f"http://{shown}:{port}/"
-    app = create_app(runner, manage=True)  # started already; stopped when the server stops
+    # started already; stopped when the server stops
+    app = create_app(runner, manage=True, any_host=not _is_loopback(args.host))
     config = uvicorn.Config(
         app, log_level="warning", lifespan="on", timeout_graceful_shutdown=3, ws="auto"
     )

@@ -1162,7 +1162,7 @@ class SessionRunner:
                 force, self._force = self._force, False
             due = now >= next_frame
             if force or (due and s.version != published) or (due and self._scene_stale(s)):
-                self._publish(s, force=force)
+                self._safe_publish(s, force=force)
                 published = s.version
                 next_frame = now + frame_dt
 
@@ -1186,7 +1186,7 @@ class SessionRunner:
                     reply = _error_reply(f"internal error: {type(exc).__name__}: {exc}", cmd)
                 if reply["ok"]:
                     changed = True
-                    self._publish(s)
+                    self._safe_publish(s)
                 fut.set_result(reply)
 
     def _step(self, s: TeachSession) -> None:
@@ -1217,6 +1217,14 @@ class SessionRunner:
             and self._scene_version != s.version
             and time.monotonic() >= self._next_scene
         )
+
+    def _safe_publish(self, s: TeachSession, force: bool = False) -> None:
+        """:meth:`_publish`; a failure to make a view is shown, never ends the session."""
+        try:
+            self._publish(s, force)
+        except Exception as exc:
+            traceback.print_exc()
+            s.error = f"cannot show the robot: {type(exc).__name__}: {exc}"
 
     def _publish(self, s: TeachSession, force: bool = False) -> None:
         """Publish the session's state, with fresh images if someone watches: the eye
