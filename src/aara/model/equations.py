@@ -274,10 +274,14 @@ def closed_form_updates(
     return StepResult(a=a, switch_update=switch_update)
 
 
+#: An update count beyond any K: "the lability never reaches 1 in this step".
+_NEVER = np.iinfo(np.int64).max // 4
+
+
 def _first_crossing(l0: np.ndarray, g: np.ndarray, rising: np.ndarray) -> np.ndarray:
     """Smallest u >= 1 with l0 + u·g >= 1 where g > 0 (a huge number elsewhere)."""
-    big = np.iinfo(np.int64).max // 4
-    with np.errstate(divide="ignore", invalid="ignore"):
+    big = _NEVER
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         est = np.where(rising, np.ceil((1.0 - l0) / np.where(rising, g, 1.0)), big)
     est = np.clip(est, 1, big).astype(np.int64)
     # ceil of a rounded quotient can be one off: settle it against l0 + u·g itself
@@ -310,7 +314,8 @@ def closed_form_unit(
 
 def _first_crossing_scalar(l0: float, g: float) -> int:
     """Smallest u >= 1 with l0 + u·g >= 1 (g > 0); mirrors :func:`_first_crossing`."""
-    u = max(1, math.ceil((1.0 - l0) / g))
+    q = (1.0 - l0) / g  # may overflow to inf for a denormal g
+    u = _NEVER if q >= _NEVER else max(1, math.ceil(q))
     if u > 1 and l0 + (u - 1) * g >= 1.0:
         u -= 1
     if l0 + u * g < 1.0:
