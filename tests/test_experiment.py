@@ -159,3 +159,18 @@ def test_protocol_paper_and_validation() -> None:
     with pytest.raises(ValueError, match="unknown environment"):
         VisitPlan("E7")
     assert [v.env for v in Protocol.parse("E1,E3").visits] == ["E1", "E3"]
+
+
+def test_abstract_world_refused_action_changes_nothing() -> None:
+    from aara.world.base import TutorAction
+
+    w = AbstractTabletop()
+    w.reset(layout={"green": "POS1", "blue": "POS3"})
+    before = w.scene()
+    with pytest.raises(ValueError, match="taken"):
+        w.tutor_act(TutorAction("put", "green", "POS3"))
+    with pytest.raises(ValueError, match="open at POS5"):
+        w.act({"hand": "closed"})
+        w.advance()
+        w.tutor_act(TutorAction("put", "blue", "hand"))
+    assert w.scene().balls == before.balls

@@ -211,27 +211,20 @@ class AbstractTabletop(Embodiment):
         )
 
     def tutor_act(self, action: TutorAction) -> None:
+        """Carry out a tutor's action; a refused one (ValueError) changes nothing."""
         b = self.balls[action.ball]
-        if b.where == "held":
-            self.holding = None
-            self.hand_q = 1.0 if self.hand_target == "closed" else self.hand_q
-        if action.kind == "remove":
-            b.where, b.rolling_to = "out", None
-            return
         where = action.where
+        others = [o for n, o in self.balls.items() if n != action.ball]
         if where == "hand":
             if not (self.arm_to == "POS5" and self.arm_left == 0 and self.hand_q == 0.0):
                 raise ValueError("a ball can be put into the hand only when it is open at POS5")
             where = "POS5"
-        elif where == "POS3":
-            other = [o for n, o in self.balls.items() if n != action.ball]
-            if any(o.where == "POS3" for o in other):
-                raise ValueError("POS3 is taken by the other ball")
-        elif where == "POS1":
-            other = [o for n, o in self.balls.items() if n != action.ball]
-            if any(o.where == "POS1" for o in other):
-                raise ValueError("POS1 is taken by the other ball")
-        b.where, b.rolling_to = where, None
+        elif where in ("POS1", "POS3") and any(o.where == where for o in others):
+            raise ValueError(f"{where} is taken by the other ball")
+        if b.where == "held":  # taken out of the hand: the fingers close on nothing
+            self.holding = None
+            self.hand_q = 1.0 if self.hand_target == "closed" else self.hand_q
+        b.where, b.rolling_to = ("out" if action.kind == "remove" else where), None
 
     def render(self) -> np.ndarray:
         """The eye image, enlarged (this world has no other view)."""
