@@ -15,7 +15,17 @@ before anything imports ``mujoco``, or set ``MUJOCO_GL`` yourself.
 from __future__ import annotations
 
 import os
+import sys
+import warnings
 
+if "mujoco" in sys.modules and "MUJOCO_GL" not in os.environ:
+    warnings.warn(
+        "mujoco was imported before aara.world could set MUJOCO_GL=egl: headless rendering "
+        "may fail ('an OpenGL platform library has not been loaded'). Import aara.world "
+        "first, or set MUJOCO_GL=egl in the environment.",
+        RuntimeWarning,
+        stacklevel=2,
+    )
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from aara.world.base import (

@@ -32,13 +32,12 @@ at import: if your program imported ``mujoco`` before :mod:`aara.world`, set
 from __future__ import annotations
 
 import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import mujoco
+os.environ.setdefault("MUJOCO_GL", "egl")  # also done by aara.world's __init__
+
+import mujoco  # after MUJOCO_GL is set
 import numpy as np
 
 #: The iCub model used (a robot name of ``icub_models.get_robot_names()``).

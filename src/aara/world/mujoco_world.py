@@ -9,21 +9,28 @@ How the parts behave:
 
 - **Arm.** A reaction-state is a posture (:mod:`aara.world.postures`). On a new one the
   controller plans a smooth (quintic) joint path from where the set-point is, at the
-  speed it has, to the posture, in 0.6-1.5 s depending on the distance; position
-  servos (kp 60, kv 6) follow it, so the arm arrives and settles within 2 s. While the
-  hand holds a ball, a path that leaves or reaches the table (POS1, POS6) passes via the
-  lift point above it (``LIFT1``, ``LIFT6``), so the ball is not dragged along the
-  table or under the ramp.
+  speed it has, to the posture, in 0.9-1.5 s depending on the distance; position
+  servos (kp 60, kv 6, with the path's velocity fed forward) follow it, so the arm
+  arrives and settles in 1-1.5 s (always within 2 s). While the hand holds a ball, a
+  path that leaves or reaches the table (POS1, POS6) passes through the lift point
+  above it (``LIFT1``, ``LIFT6``, without stopping), so the ball is not dragged along
+  the table or under the ramp: the carry from POS1 to POS2 takes 1.4 s.
 - **Hand.** One closure joint, 0 open .. 1 closed, the full stroke in 1 s. Closing,
   when the fingers reach ``CONTACT`` (0.55) with a ball in reach of the palm (its centre
   within ``REACH`` of the grasp point), they stop there (they meet the ball) and a weld
   holds the ball to the hand; with no ball in reach the hand closes fully (on nothing).
-  Opening lets go at once.
+  Opening lets go of the ball once the fingers have opened to ``RELEASE`` (0.35), about
+  0.25 s after the hand starts opening; closing again before that keeps the grip.
 - **A ball given into the open hand at POS5** rests in the palm (held there by the same
   weld: the palm faces up; its ``where`` is ``"POS5"``). Closing the hand then holds it;
   moving the arm away with the hand open drops it.
-- **A ball taken away** (``"out"``) is parked far below the floor, out of every view,
-  with gravity compensated so it stays still (it costs no contacts).
+- **A ball taken away** (``"out"``) is parked 40 m away, out of every view, with
+  gravity compensated so it stays still (it costs no contacts; not below the floor,
+  whose plane collides as a half-space).
+
+The eye's rendering skips the robot meshes it cannot see (outside its view, or behind the
+table: see ``MujocoTabletop._prepare_cull``); the image is bit-identical (tested) and
+rendering takes about 2-5 ms instead of 15 ms on the CPU.
 
 The robot's own geometry has no contacts (it is visual): the arm passes through balls it
 does not hold, as a simulation simplification.
@@ -62,6 +69,10 @@ CONTROL_DT = 0.01
 CONTACT = 0.55
 #: A ball is in reach of the closing hand when its centre is this close to the grasp point.
 REACH = 0.025
+#: Opening, the fingers let go of a held ball when the closure has come down to this
+#: (about 0.25 s after the hand starts opening): a person sees the hand open while it
+#: still holds the ball, and can say "no" in that context (SPEC §4).
+RELEASE = 0.35
 #: Average joint speed of a posture change (deg/s) and the bounds of its duration (s).
 ARM_SPEED = 70.0
 ARM_DURATION = (0.9, 1.5)
@@ -76,10 +87,14 @@ SETTLED_DEG = 1.0
 SETTLED_SPEED = 2.0
 #: The hand is still when its closure changes slower than this (1/s).
 HAND_STILL = 0.05
-#: A ball slower than this (m/s) is at rest; a ball at rest within ``PLACE_TOL`` of a
-#: place's rest point is at that place.
+#: A ball slower than this (m/s) is at rest; a ball at rest within ``PLACE_TOL[place]``
+#: (m) of a place's rest point is at that place. POS1 is a marked spot: a ball more than
+#: 4 mm off it (dropped there from a lift, say) is "elsewhere", and a tutor puts it back
+#: on the spot. What the eye sees of the hand over the ball, the cue to close, changes
+#: with a few millimetres (a run whose ball drifted 1-2 cm around POS1, still called
+#: "POS1", never converged). The ramp puts balls at POS3 and POS4 within 2 mm.
 REST_SPEED = 0.01
-PLACE_TOL = 0.02
+PLACE_TOL: dict[str, float] = {"POS1": 0.004, "POS3": 0.02, "POS4": 0.02, "POS6": 0.02}
 #: The palm holds a ball given into it while it faces up (normal z above this) and its
 #: grasp point stays within ``PALM_TOL`` (m) of where it is at POS5.
 PALM_UP = 0.7
@@ -168,7 +183,7 @@ class MujocoTabletop(Embodiment):
         (height, width) of :meth:`render`'s view for people.
     cull : bool
         Skip robot meshes the eye cannot see (outside its view or behind the table); the
-        image is the same (tested), the rendering is about 4 times faster.
+        image is the same (tested), the rendering 3-5 times faster.
 
     Notes
     -----
@@ -285,8 +300,10 @@ class MujocoTabletop(Embodiment):
         if "hand" in reactions and reactions["hand"] != self._hand_target:
             self._hand_target = reactions["hand"]
             if self._hand_target == "open":
-                self._let_go()
-            self._plan_hand(t, 0.0 if self._hand_target == "open" else 1.0)
+                goal = 0.0  # the ball is let go once the fingers have opened to RELEASE
+            else:
+                goal = CONTACT if self._holding is not None else 1.0  # closing on it again
+            self._plan_hand(t, goal)
 
     def advance(self) -> Observation:
         """Run ``DT`` of robot time (physics and controllers) and return the observation."""
@@ -347,7 +364,8 @@ class MujocoTabletop(Embodiment):
             self._place(ball, "hand")
         else:
             other = next(b for b in BALLS if b != ball)
-            if self._where(other, self.data.xpos[self._ball_body[other]], 0.0) == action.where:
+            there = self.data.xpos[self._ball_body[other]]
+            if np.linalg.norm(there - self._rest[action.where]) < 2 * self.layout.ball_radius:
                 raise ValueError(f"{action.where} is taken by the {other} ball")
             self._place(ball, action.where)
         mujoco.mj_forward(self.model, self.data)
@@ -410,6 +428,9 @@ class MujocoTabletop(Embodiment):
                 raise ValueError(f"unknown place {where!r} for the {b} ball")
             if where == "hand" and (arm != "POS5" or hand != "open"):
                 raise ValueError("a ball rests in the hand only at POS5 with the hand open")
+        placed = [w for b, w in balls.items() if w is not None and b != holding]
+        if len(placed) != len(set(placed)):
+            raise ValueError(f"two balls cannot be at the same place: {balls}")
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         q = self._postures[arm]
@@ -546,6 +567,10 @@ class MujocoTabletop(Embodiment):
                     self._holding = ball
                     if not self._arm.done(d.time):
                         self._plan_arm(d.time)  # a carry under way now needs its lift
+        # opening: the fingers let go of the ball once they have opened to RELEASE
+        if (self._holding is not None and self._hand_target == "open"
+                and self._closure() <= RELEASE):
+            self._let_go()
         # a ball lying in the open palm drops when the palm leaves POS5
         for b in BALLS:
             if self._mode[b] == "rest" and not self._palm_holds_rest():
@@ -675,8 +700,8 @@ class MujocoTabletop(Embodiment):
             return "POS5"
         if speed > REST_SPEED:
             return "rolling"
-        for place in ("POS1", "POS3", "POS4", "POS6"):
-            if np.linalg.norm(pos - self._rest[place]) <= PLACE_TOL:
+        for place, tol in PLACE_TOL.items():
+            if np.linalg.norm(pos - self._rest[place]) <= tol:
                 return place
         return "elsewhere"
 
