@@ -224,6 +224,31 @@ def test_a_ball_in_the_open_hand_drops_when_the_arm_leaves_pos5(world):
     assert s.hand.holding is None
 
 
+def test_opening_lets_go_once_the_fingers_have_opened(world):
+    world.stage(arm="POS2", hand="closed", holding="green")
+    world.act({"hand": "open"})
+    world.advance()  # 0.1 s: the hand is seen opening while it still holds the ball
+    s = world.scene()
+    assert s.hand.state == "moving" and s.hand.target == "open"
+    assert s.hand.holding == "green" and s.balls["green"].where == "held"
+    took = run_until(world, lambda s: s.hand.holding is None, 0.5)
+    assert took is not None
+    world.act({"hand": "closed"})  # too late: the ball has gone, the hand closes on nothing
+    run_for(world, 1.5)
+    assert world.scene().hand.holding is None and world.observe().hand[0] > 0.95
+
+
+def test_closing_again_before_letting_go_keeps_the_grip(world):
+    world.stage(arm="POS2", hand="closed", holding="green")
+    world.act({"hand": "open"})
+    world.advance()
+    world.act({"hand": "closed"})
+    run_for(world, 1.0)
+    s = world.scene()
+    assert s.hand.holding == "green" and s.hand.state == "closed"
+    assert 0.5 < world.observe().hand[0] < 0.6
+
+
 def test_opening_releases_and_a_ball_taken_from_a_closed_hand_leaves_it(world):
     world.stage(arm="POS1", hand="closed", holding="green")
     world.tutor_act(TutorAction("put", "green", "POS1"))

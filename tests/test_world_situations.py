@@ -62,7 +62,7 @@ def test_the_checker_finds_both_faults():
 def test_the_command_prints_the_table_and_checks(capsys):
     assert sit.main(["--posture", "POS2"]) == 0
     out = capsys.readouterr().out
-    assert "g87" in out and "p1" in out and "ok:" in out
+    assert "g99" in out and "p1" in out and "ok:" in out
     assert sit.main(["--posture", "POS1", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["ok"] and data["alpha"] == 0.3

@@ -63,7 +63,9 @@ def posture_goals(layout: TableLayout = DEFAULT_LAYOUT) -> dict[str, PostureGoal
       behind and to the right: seen from the eye it hides about half of the ball (2 of
       its 5 active cells stay), the cue to close; with ``scene-layout.md``'s normal
       (0.5, −0.5, −0.7) three stayed, one of them at 0.32, a thin margin.
-    - POS2: a held ball 5 cm above the ramp's high end, palm facing down the ramp.
+    - POS2: a held ball 5 cm above the ramp's high end (4 cm down the ramp from its
+      edge, where the held ball lies well inside two cells of the eye's grid), palm
+      facing down the ramp.
     - POS5: the palm at (−0.28, 0.22, 0.12), facing up toward the eye: a ball given
       into the hand lies in it.
     - POS6: a held ball 5 mm above the table at POS6, palm down.
@@ -74,7 +76,7 @@ def posture_goals(layout: TableLayout = DEFAULT_LAYOUT) -> dict[str, PostureGoal
     pos1 = np.asarray(layout.pos1_ball, float)
     up = np.array([0.0, 0.0, 1.0])
     pos6 = np.asarray(layout.pos6_ball, float) + 0.005 * up
-    high = layout.ramp_point((0.0, -0.045, layout.ball_radius)) + 0.05 * up
+    high = layout.ramp_point((0.0, -0.040, layout.ball_radius)) + 0.05 * up
     return {
         "POS1": PostureGoal("grasp", tuple(pos1), n1),
         "POS2": PostureGoal("grasp", tuple(high), _unit((0.0, -1.0, -1.0)), (-1.0, 0.0, 0.0)),
@@ -101,7 +103,7 @@ SEEDS: dict[str, tuple[float, ...]] = {
 #: for :func:`posture_goals` of the default layout (``python -m aara.world.postures``).
 TARGETS: dict[str, tuple[float, ...]] = {
     "POS1": (-12.94, 32.09, 23.10, 83.63, 19.33, 17.61, -18.88),
-    "POS2": (-56.46, 40.12, 27.14, 37.57, 12.85, 11.47, -17.01),
+    "POS2": (-57.96, 40.64, 27.55, 34.84, 13.24, 11.99, -18.94),
     "POS5": (-27.98, 11.78, -27.45, 88.11, -55.81, -10.04, 24.99),
     "POS6": (-0.07, 95.78, 69.02, 86.70, -14.08, -52.87, 1.01),
     "LIFT1": (-38.83, 61.03, 58.49, 93.91, -17.37, 3.29, -18.98),

@@ -16,7 +16,8 @@ physics so that everything is at rest), perceives it, and lists the active eleme
 :func:`check` tests both properties. ``main`` is the ``aara situations`` command::
 
     python -m aara.world.situations            # the table, exit code 1 if violated
-    python -m aara.world.situations --posture POS2 --json
+    python -m aara.world.situations --posture POS2 --values   # with the fractions
+    python -m aara.world.situations --json
 
 "Rolling" balls cannot be staged at rest: the table does not care about the robot's
 reactions while a ball rolls, and the ball at rest at the end (POS3, POS4) is staged.
@@ -277,6 +278,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--posture", action="append", choices=ARM_POSTURES,
                     help="only this arm posture (repeatable)")
     ap.add_argument("--alpha", type=float, default=None, help="threshold (default: paper's)")
+    ap.add_argument("--values", action="store_true",
+                    help="print each active element's value (how far above alpha)")
     ap.add_argument("--json", action="store_true", help="print JSON")
     args = ap.parse_args(argv)
     alpha = default_alpha() if args.alpha is None else args.alpha
@@ -308,7 +311,9 @@ def main(argv: list[str] | None = None) -> int:
         last = (sit.env, sit.name)
         hand = f"closed on {sit.holding}" if sit.holding else s.hand
         want = f"arm->{s.wants[0] or '-'} hand->{s.wants[1] or '-'}"
-        print(f"{head}  arm {s.arm}  hand {hand:<15} {want:<24} {' '.join(s.names) or '(none)'}")
+        seen = [f"{n}:{v:.2f}" if args.values else n
+                for n, v in zip(s.names, s.values, strict=True)]
+        print(f"{head}  arm {s.arm}  hand {hand:<15} {want:<24} {' '.join(seen) or '(none)'}")
     for unit, m in marg.items():
         if m is not None:
             print(f"closest pair for the {unit}: {m[0]} element(s) differ: "
