@@ -221,3 +221,26 @@ def test_element_names():
 def test_a_hue_range_must_lie_in_one_sector():
     with pytest.raises(ValueError):
         Perception(green=Hue(40.0, 170.0))
+
+
+def test_closure_elements_latch_while_opening_until_release() -> None:
+    """On when the hand has finished closing; kept while it opens; off below release."""
+    from aara.perception import Perception
+
+    per = Perception()
+    seq = [  # (closure, velocity) -> expected (p0, p1)
+        (0.2, 1.0, (0, 0)),  # closing: off
+        (0.55, 0.0, (0, 1)),  # stopped early on a ball: p1
+        (0.50, -1.0, (0, 1)),  # opening, still on the ball
+        (0.30, -1.0, (0, 0)),  # clear of it
+        (0.60, 1.0, (0, 0)),  # closing again
+        (1.0, 0.0, (1, 0)),  # closed on nothing: p0
+        (0.70, -1.0, (1, 0)),  # opening through the grip band: still p0, never p1
+        (0.34, -1.0, (0, 0)),
+    ]
+    for q, v, want in seq:
+        got = per.proprioception([q], [v])[:2]
+        assert tuple(int(x) for x in got) == want, (q, v)
+    per.proprioception([0.55], [0.0])
+    per.reset()
+    assert per.proprioception([0.5], [-1.0])[1] == 0.0  # reset forgets the grip

@@ -81,7 +81,27 @@ def test_the_closure_elements_come_on_only_when_the_hand_has_finished(world):
         p = P(world.advance())
         assert p[0] == 0.0
     assert p[1] == 1.0 and world.scene().hand.holding == "green"
-    # and opening: both off at once
+    # and opening: p1 stays on while the fingers are still on the ball, off once they
+    # let go of it (the context of the opening does not change as it starts)
     world.act({"hand": "open"})
     p = P(world.advance())
-    assert p[0] == p[1] == 0.0
+    assert p[1] == 1.0 and world.scene().hand.holding == "green"
+    for _ in range(10):
+        p = P(world.advance())
+        if world.scene().hand.holding is None:
+            break
+    assert world.scene().hand.holding is None and p[0] == p[1] == 0.0
+    # opening from a hand closed on nothing: p0 stays on until the hand is open that far
+    world.stage(arm="POS5", balls={"green": "POS1"})
+    world.act({"hand": "closed"})
+    for _ in range(20):
+        p = P(world.advance())
+    assert p[0] == 1.0
+    world.act({"hand": "open"})
+    trace = []
+    for _ in range(15):
+        obs = world.advance()
+        trace.append((float(obs.hand.mean()), *P(obs)[:2]))
+    assert all(p1 == 0.0 for _, _, p1 in trace)  # never "holding" on the way
+    assert all(p0 == (1.0 if q >= P.release else 0.0) for q, p0, _ in trace)
+    assert trace[-1][1] == 0.0

@@ -133,14 +133,26 @@ class Perception:
       middle band ``[grip_min, closed_min)``, still), else 0;
     - ``p2`` ... ``p5`` are 0 in this embodiment (kept for the paper's count of 6).
 
-    Both are 0 while the hand moves and while it is open. They switch on only once the
+    Both are 0 while the hand closes and once it is open. They switch on only once the
     hand has *finished* closing: a graded element that rose during the motion would
     change the context of the reaction in progress, and the hand was seen to reverse
     halfway, again and again, never grasping (SPEC §3). ``p0`` against ``p1`` is what
     tells "closed empty over the ball" (must open) from "holding the ball" (must stay
     closed): on a real iCub too, a grasp is read from fingers that stopped early.
-    With several closure encoders (a real hand), the mean closure and the largest speed
-    are used.
+
+    **Opening (our reading, beyond SPEC §3).** An element that is on stays on while the
+    hand opens, until the closure falls below ``release`` (the fingers are clear of the
+    object: the simulated hand lets go of a ball there). For the same reason as above:
+    the context of the reaction in progress must not change as it starts. Without it,
+    an NP for a hand that starts opening mid-carry reached the model one step later
+    with ``p1`` already off, so it could never undo the ``p1`` association that made the
+    hand open; the punishment and the reward at POS2 then repeated on every trial and
+    the visit never ended (seeds 3, 4, 6 of the first 10-seed run; see
+    ``docs/interpretations.md``). This makes the perception stateful in this one
+    respect: call :meth:`reset` when the world is reset.
+
+    With several closure encoders (a real hand), the mean closure and the mean speed are
+    used.
     """
 
     n_elements = N_ELEMENTS
@@ -152,6 +164,7 @@ class Perception:
         closed_min: float = 0.9,
         grip_min: float = 0.3,
         still: float = 0.05,
+        release: float = 0.35,
     ):
         self.green = green
         self.blue = blue
@@ -159,7 +172,13 @@ class Perception:
         self.closed_min = closed_min
         self.grip_min = grip_min
         self.still = still
+        self.release = release
+        self._latched: int | None = None  # the closure element kept on while opening
         self._edges_cache: dict[tuple[int, int], tuple] = {}
+
+    def reset(self) -> None:
+        """Forget the hand's last closure (call when the world is reset)."""
+        self._latched = None
 
     def __call__(self, obs: Observation) -> np.ndarray:
         """The 390 elements of an :class:`~aara.world.base.Observation`."""
@@ -195,7 +214,7 @@ class Perception:
         return p
 
     def proprioception(self, hand=None, hand_velocity=None) -> np.ndarray:
-        """The 6 proprioceptive elements (see the class notes)."""
+        """The 6 proprioceptive elements (see the class notes; updates the opening latch)."""
         out = np.zeros(N_PROPRIO)
         if hand is None:
             return out
@@ -203,12 +222,18 @@ class Perception:
         if h.size == 0:
             return out
         closure = float(h.mean())
-        speed = 0.0 if hand_velocity is None else float(np.abs(hand_velocity).max(initial=0.0))
-        if speed <= self.still:
+        v = 0.0 if hand_velocity is None else float(np.mean(np.asarray(hand_velocity, float)))
+        if abs(v) <= self.still:  # finished moving
             if closure >= self.closed_min:
-                out[0] = 1.0
+                self._latched = 0
             elif closure >= self.grip_min:
-                out[1] = 1.0
+                self._latched = 1
+            else:
+                self._latched = None
+        elif v > 0 or closure < self.release:  # closing, or opened clear of the object
+            self._latched = None
+        if self._latched is not None:
+            out[self._latched] = 1.0
         return out
 
     def masks(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

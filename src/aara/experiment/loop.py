@@ -76,7 +76,11 @@ class Loop:
         self.context: dict[str, Any] = {}
 
     def begin(self, seed: int | None, layout: dict[str, str | None]) -> SceneState:
-        """Reset the world; the model's first reactions (Eq. 1 at t = 0) take effect."""
+        """Reset the world (and the perception's memory, if it has one); the model's first
+        reactions (Eq. 1 at t = 0) take effect."""
+        reset = getattr(self.perceive, "reset", None)
+        if callable(reset):
+            reset()
         self.world.reset(seed=seed, layout=layout)
         self.world.act(self.model.states)
         return self.world.scene()
