@@ -8,6 +8,7 @@ Subcommands::
     aara explain     why a run needed the NPs it needed (situations, overlaps)
     aara situations  what the robot's eye sees in each situation (visibility check)
     aara pictures    the scene and eye-view images for the README
+    aara postures    re-solve the arm's four postures by inverse kinematics and check them
     aara teach       teach the robot yourself, in the browser
 """
 
@@ -33,6 +34,8 @@ examples:
   aara plot runs/demo-seed0        redraw its Figure 5
   aara explain runs/demo-seed0     which situations needed NPs, and why
   aara teach                       open the teaching page (http://127.0.0.1:8000)
+  aara teach --port 0 --world abstract   any free port, the fast stand-in world
+  aara situations                  what the robot's eye can tell apart
 """
 
 
@@ -251,6 +254,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_forward("aara.world.situations"))
     p = sub.add_parser("pictures", help="the scene and eye-view images", add_help=False)
     p.set_defaults(func=_forward("aara.world.pictures"))
+    p = sub.add_parser("postures", help="re-solve the arm's postures by inverse kinematics",
+                       add_help=False)
+    p.set_defaults(func=_forward("aara.world.postures"))
     p = sub.add_parser("teach", help="teach the robot yourself, in the browser", add_help=False)
     p.set_defaults(func=_forward("aara.teach.server"))
     return ap
@@ -270,7 +276,7 @@ def _forward(module: str):
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ap = build_parser()
-    forwarded = {"situations", "pictures", "teach"}
+    forwarded = {"situations", "pictures", "postures", "teach"}
     if argv and argv[0] in forwarded:
         args = ap.parse_args(argv[:1])
         args.rest = argv[1:]

@@ -6,9 +6,11 @@ and the judged reaction's activation (a unit switches unprompted only when the r
 reaction leads by more than λ/μ = 1). Then the overlaps between situations, the paper's
 open question (§V):
 
-* **destructive**: two situations whose NPs changed the same weights (same element, same
-  unit and reaction) in opposite directions — each undoes the other's learning, so one of
-  them needs NPs again when it recurs;
+* **destructive**: NPs given in one context (a situation and the reaction the tutor wanted
+  there) that, through shared elements, worked against the reaction wanted in another
+  context where NPs were needed later — they undid its learning. An NP n on reaction z
+  changes, on each shared element, the margin of the later context's wanted reaction r
+  by +n if z = r and by −n otherwise (against z); a negative sum is destructive;
 * **constructive**: a situation whose unit did the right thing at its first encounter,
   without any NP there, on weights that NPs in earlier situations had set (shared elements,
   same direction) — generalisation.
@@ -93,33 +95,28 @@ def explain(record: RunRecord | str | Path) -> dict[str, Any]:
             ]
             r.nps_by_trial[u] = [per_trial.get(k, 0) for k in seen]
 
-    # ---- each NP's weight change: (unit, element, reaction) -> signed sum per situation
-    dw: dict[tuple[str, int, str], dict[str, float]] = defaultdict(lambda: defaultdict(float))
-    np_rows = []
-    for e in nps:
-        for k in e.get("elements", []):
-            dw[(e["unit"], k, e["state"])][e["situation"]] += e["n"]
-        np_rows.append(
-            {
-                key: e.get(key)
-                for key in (
-                    "t",
-                    "visit",
-                    "trial",
-                    "situation",
-                    "unit",
-                    "n",
-                    "reason",
-                    "state",
-                    "appropriate",
-                    "margin_before",
-                    "margin_after",
-                )
-            }
-        )
+    np_rows = [
+        {
+            key: e.get(key)
+            for key in (
+                "t",
+                "visit",
+                "trial",
+                "situation",
+                "unit",
+                "n",
+                "reason",
+                "state",
+                "appropriate",
+                "margin_before",
+                "margin_after",
+            )
+        }
+        for e in nps
+    ]
 
-    destructive = _overlaps(dw, opposite=True)
-    constructive = _constructive(df, p, alpha, nps, units, dw)
+    destructive = _undoing(nps)
+    constructive = _constructive(df, p, alpha, nps, units)
     revisits = [r for r in np_rows if occurrence_of_visit.get(r["visit"], 1) > 1]
     return {
         "run": str(rec.folder),
@@ -133,34 +130,44 @@ def explain(record: RunRecord | str | Path) -> dict[str, Any]:
     }
 
 
-def _overlaps(dw, opposite: bool) -> list[dict[str, Any]]:
-    """Pairs of situations that changed the same weights (opposite or same direction)."""
-    pairs: dict[tuple[str, str, str, str], dict[str, Any]] = {}
-    for (unit, k, reaction), by_sit in dw.items():
-        names = sorted(s for s, v in by_sit.items() if v != 0)
-        for i, a in enumerate(names):
-            for b in names[i + 1 :]:
-                va, vb = by_sit[a], by_sit[b]
-                if (va * vb < 0) != opposite:
-                    continue
-                key = (unit, reaction, a, b)
-                d = pairs.setdefault(
-                    key,
-                    {
-                        "unit": unit,
-                        "reaction": reaction,
-                        "a": a,
-                        "b": b,
-                        "elements": [],
-                        "amount": 0.0,
-                    },
-                )
-                d["elements"].append(k)
-                d["amount"] += min(abs(va), abs(vb))
-    return sorted(pairs.values(), key=lambda d: -d["amount"])
+def _undoing(nps: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """For each pair of contexts (unit, situation, wanted reaction): how much the earlier
+    context's NPs worked against the later context's wanted reaction (see the module
+    docstring). Only pairs with a negative effect (destructive) are returned."""
+    pairs: dict[tuple, dict[str, Any]] = {}
+    for j, later in enumerate(nps):
+        r = later.get("appropriate")
+        if r is None:
+            continue
+        els_j = set(later.get("elements", []))
+        key_j = (later["unit"], later["situation"], r)
+        for earlier in nps[:j]:
+            key_i = (earlier["unit"], earlier["situation"], earlier.get("appropriate"))
+            if earlier["unit"] != later["unit"] or key_i == key_j:
+                continue
+            shared = els_j & set(earlier.get("elements", []))
+            if not shared:
+                continue
+            effect = earlier["n"] * (1.0 if earlier["state"] == r else -1.0) * len(shared)
+            d = pairs.setdefault(
+                (key_i, key_j),
+                {
+                    "unit": later["unit"],
+                    "by": earlier["situation"],
+                    "by_wanted": key_i[2],
+                    "undone": later["situation"],
+                    "undone_wanted": r,
+                    "elements": set(),
+                    "effect": 0.0,
+                },
+            )
+            d["effect"] += effect
+            d["elements"] |= shared
+    out = [dict(d, elements=sorted(d["elements"])) for d in pairs.values() if d["effect"] < 0]
+    return sorted(out, key=lambda d: d["effect"])
 
 
-def _constructive(df, p, alpha, nps, units, dw) -> list[dict[str, Any]]:
+def _constructive(df, p, alpha, nps, units) -> list[dict[str, Any]]:
     """Situations whose unit was right at first, unprompted, on weights set elsewhere."""
     out = []
     np_sits = {(e["situation"], e["unit"]) for e in nps}
@@ -252,14 +259,15 @@ def format_report(report: dict[str, Any], max_nps: int = 60) -> str:
     else:
         lines.append("No NP on any later visit.")
     lines.append("")
-    lines.append("Destructive overlaps (NPs in two situations that undo each other):")
+    lines.append("Destructive overlaps (NPs in one context that worked against the reaction")
+    lines.append("wanted in another, where NPs were needed later; effect in NP units):")
     if not report["destructive"]:
         lines.append("  none")
     for d in report["destructive"][:20]:
         els = " ".join(element_name(k) for k in d["elements"])
         lines.append(
-            f"  {d['unit']} '{d['reaction']}': {d['a']}  <->  {d['b']}  on {els} "
-            f"(amount {d['amount']:.1f})"
+            f"  {d['unit']}: {d['by']} (want {d['by_wanted']})  undid  {d['undone']} "
+            f"(want {d['undone_wanted']}) on {els}: {d['effect']:+.1f}"
         )
     lines.append("")
     lines.append("Constructive overlaps (right at first sight, on weights learned elsewhere):")
