@@ -27,13 +27,13 @@ written model under that name. The round trip is exact (bit for bit).
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from aara.atomic import atomic_write
 
 if TYPE_CHECKING:
     from aara.model.batch import BatchAARA
@@ -88,17 +88,8 @@ def save_batch(batch: BatchAARA, path: str | Path) -> Path:
         "alpha": batch.alpha,
         "k": batch.k,
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(path, "wb") as f:
+        np.savez(f, **arrays)
     return path
 
 
