@@ -20,8 +20,8 @@ with warnings.catch_warnings():  # starlette's TestClient would rather have http
     from fastapi.testclient import TestClient
 
 from aara import AARA
+from aara.teach import SessionRunner, TeachSession
 from aara.teach.server import _is_loopback, build_parser, create_app, main
-from aara.teach.session import SessionRunner, TeachSession
 from aara.world.abstract import AbstractTabletop
 from aara.world.base import UNITS
 

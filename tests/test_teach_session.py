@@ -14,13 +14,7 @@ from aara import AARA
 from aara.experiment.explain import explain_run
 from aara.experiment.figures import figure5
 from aara.experiment.records import load_run
-from aara.teach.session import (
-    CommandError,
-    HumanTutor,
-    SessionRunner,
-    TeachSession,
-    parse_command,
-)
+from aara.teach import CommandError, HumanTutor, SessionRunner, TeachSession, parse_command
 from aara.world.abstract import AbstractTabletop
 
 

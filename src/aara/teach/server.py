@@ -16,7 +16,7 @@ Routes:
 - ``GET /api/state``: the latest state (the ``state`` of a frame);
 - ``GET /api/eye.jpg``, ``GET /api/scene.jpg``: the latest images.
 
-The simulation runs in one thread (:class:`~aara.teach.session.SessionRunner`); any
+The simulation runs in one thread (:class:`~aara.teach.runner.SessionRunner`); any
 number of viewers may watch; a viewer that closes, reloads or sends nonsense changes
 nothing but its own connection.
 
@@ -38,13 +38,9 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
 
-from aara.teach.session import (
-    MAX_SPEED,
-    MIN_SPEED,
-    SessionRunner,
-    TeachSession,
-    _error_reply,
-)
+from aara.teach.commands import MAX_SPEED, MIN_SPEED
+from aara.teach.runner import SessionRunner, _error_reply
+from aara.teach.session import TeachSession
 from aara.tutor.situations import ENVIRONMENTS
 
 STATIC = Path(__file__).parent / "static"
