@@ -77,7 +77,7 @@ def write_pictures(out: str | Path = "docs/images", world=None, alpha: float | N
 
     from aara.perception import Perception, element_name
     from aara.world.mujoco_world import MujocoTabletop
-    from aara.world.situations import default_alpha
+    from aara.world.visibility import default_alpha
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

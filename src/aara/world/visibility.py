@@ -15,9 +15,9 @@ in each. :func:`survey` stages each one in the simulated world (at once, then 0.
 physics so that everything is at rest), perceives it, and lists the active elements;
 :func:`check` tests both properties. ``main`` is the ``aara situations`` command::
 
-    python -m aara.world.situations            # the table, exit code 1 if violated
-    python -m aara.world.situations --posture POS2 --values   # with the fractions
-    python -m aara.world.situations --json
+    python -m aara.world.visibility            # the table, exit code 1 if violated
+    python -m aara.world.visibility --posture POS2 --values   # with the fractions
+    python -m aara.world.visibility --json
 
 "Rolling" balls cannot be staged at rest: the table does not care about the robot's
 reactions while a ball rolls, and the ball at rest at the end (POS3, POS4) is staged.

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from aara.world import situations as sit
+from aara.world import visibility as sit
 from aara.world.base import ARM_POSTURES
 from world_fixtures import shared_world
 
