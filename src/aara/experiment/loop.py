@@ -201,6 +201,23 @@ class Loop:
         return row
 
 
+def run_totals(visits: list[VisitRecord], loop: Loop) -> dict[str, Any]:
+    """The totals of ``summary.json`` that every run has, scripted or taught by a person."""
+    npos = sum(v.np_positive for v in visits)
+    nneg = sum(v.np_negative for v in visits)
+    return {
+        "steps": loop.t,
+        "np_positive": npos,
+        "np_negative": nneg,
+        "np_total": npos + nneg,
+        "revisit_nps": sum(v.np_positive + v.np_negative for v in visits if v.occurrence > 1),
+        "associated_elements": len(loop.associated),
+        "unteachable": sum(v.unteachable for v in visits),
+        "trials": sum(v.trials for v in visits),
+        "trials_reset": sum(v.trials_reset for v in visits),
+    }
+
+
 class Experiment:
     """A protocol taught by a (scripted) tutor, on a :class:`Loop`.
 
@@ -361,30 +378,13 @@ class Experiment:
         }
 
     def summary(self) -> dict[str, Any]:
-        visits = [v.to_dict() for v in self.visits]
-        npos = sum(v.np_positive for v in self.visits)
-        nneg = sum(v.np_negative for v in self.visits)
-        first_seen: set[str] = set()
-        revisit = 0
-        for v in self.visits:
-            if v.env in first_seen:
-                revisit += v.np_positive + v.np_negative
-            first_seen.add(v.env)
         return {
             "status": self.status,
             "seed": self.seed,
             "model_seed": self.model.seed,
-            "visits": visits,
+            "visits": [v.to_dict() for v in self.visits],
             "totals": {
-                "steps": self.t,
-                "np_positive": npos,
-                "np_negative": nneg,
-                "np_total": npos + nneg,
-                "revisit_nps": revisit,
-                "associated_elements": len(self.loop.associated),
-                "unteachable": sum(v.unteachable for v in self.visits),
-                "trials": sum(v.trials for v in self.visits),
-                "trials_reset": sum(v.trials_reset for v in self.visits),
+                **run_totals(self.visits, self.loop),
                 "first_visits_learned": all(
                     v.learned for v in self.visits if v.occurrence == 1 and v.phase == "main"
                 ),

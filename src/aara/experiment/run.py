@@ -23,12 +23,16 @@ from aara.world.base import UNITS, Embodiment
 WORLDS = ("mujoco", "abstract")
 
 
-def make_world(name: str) -> Embodiment:
-    """The embedded worlds: ``"mujoco"`` (the simulated iCub; default) or ``"abstract"``."""
+def make_world(name: str, **mujoco_options: Any) -> Embodiment:
+    """The embedded worlds: ``"mujoco"`` (the simulated iCub; default) or ``"abstract"``.
+
+    ``mujoco_options`` go to :class:`~aara.world.mujoco_world.MujocoTabletop` (e.g.
+    ``scene_size``).
+    """
     if name == "mujoco":
         from aara.world.mujoco_world import MujocoTabletop
 
-        return MujocoTabletop()
+        return MujocoTabletop(**mujoco_options)
     if name == "abstract":
         from aara.world.abstract import AbstractTabletop
 

@@ -45,9 +45,10 @@ from typing import Any
 
 import numpy as np
 
-from aara.experiment.loop import PAPER, Loop
+from aara.experiment.loop import PAPER, Loop, run_totals
 from aara.experiment.protocol import VisitRecord
 from aara.experiment.records import RunWriter
+from aara.experiment.run import make_world
 from aara.model import AARA, Params
 from aara.perception import Perception
 from aara.teach.commands import (
@@ -75,19 +76,6 @@ def default_run_folder(root: str | Path = "runs") -> Path:
         i += 1
         candidate = base.with_name(f"{base.name}-{i}")
     return candidate
-
-
-def make_teach_world(name: str, scene_size: tuple[int, int] = (360, 480)) -> Embodiment:
-    """The worlds of ``aara teach``: ``"mujoco"`` (the simulated iCub) or ``"abstract"``."""
-    if name == "mujoco":
-        from aara.world.mujoco_world import MujocoTabletop
-
-        return MujocoTabletop(scene_size=scene_size)
-    if name == "abstract":
-        from aara.world.abstract import AbstractTabletop
-
-        return AbstractTabletop()
-    raise ValueError(f"unknown world {name!r}; expected 'mujoco' or 'abstract'")
 
 
 def check_model(model: AARA, n_abstractions: int) -> None:
@@ -182,7 +170,9 @@ class TeachSession:
             model = AARA.load(model)
         check_model(model, self.perception.n_elements)
         timing = timing or TutorTiming()
-        self.world: Embodiment = make_teach_world(world) if isinstance(world, str) else world()
+        self.world: Embodiment = (
+            make_world(world, scene_size=(360, 480)) if isinstance(world, str) else world()
+        )
         world_name = world if isinstance(world, str) else self.world.info.name
         self.folder = Path(out) if out is not None else default_run_folder()
         self.seed, self.save_every = seed, save_every
@@ -524,27 +514,15 @@ class TeachSession:
     # ------------------------------------------------------------------ the record
     def summary(self, status: str = "running") -> dict[str, Any]:
         """The totals, like ``aara demo``'s ``summary.json``."""
-        visits = [v.to_dict() for v in self.visits]
-        npos = sum(v.np_positive for v in self.visits)
-        nneg = sum(v.np_negative for v in self.visits)
-        revisit = sum(v.np_positive + v.np_negative for v in self.visits if v.occurrence > 1)
         return {
             "status": status,
             "seed": self.seed,
             "model_seed": self.model.seed,
             "tutor": "interactive",
-            "visits": visits,
+            "visits": [v.to_dict() for v in self.visits],
             "totals": {
-                "steps": self.loop.t,
-                "np_positive": npos,
-                "np_negative": nneg,
-                "np_total": npos + nneg,
+                **run_totals(self.visits, self.loop),
                 "np_person": self._counts["person"],
-                "revisit_nps": revisit,
-                "associated_elements": len(self.loop.associated),
-                "unteachable": sum(v.unteachable for v in self.visits),
-                "trials": sum(v.trials for v in self.visits),
-                "trials_reset": sum(v.trials_reset for v in self.visits),
                 "model_steps": self.model.t,
                 "wall_time_s": round(time.perf_counter() - self._t0, 2),
             },
