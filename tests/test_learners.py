@@ -324,10 +324,9 @@ def test_same_seed_same_run(name: str, folder: Path) -> None:
     _, aa = fingerprint(a, folder, "a.npz")
     _, ao = fingerprint(other, folder, "o.npz")
     assert (a.seed, other.seed) == (11, 12)
-    if name != "tamer":  # TAMER draws nothing: its seed is only recorded
-        assert any(not np.array_equal(aa[k], ao[k]) for k in aa if aa[k].dtype.kind == "f"), (
-            "a different seed must give different draws"
-        )
+    assert any(not np.array_equal(aa[k], ao[k]) for k in aa), (
+        "a different seed must give different draws"
+    )
 
 
 # ---------------------------------------------------------------------- files
@@ -719,27 +718,52 @@ def test_tamer_credit_follows_the_delay_density(prm: TamerParams) -> None:
             checked += 1
         ps.append(p)
         acts.append(units["u"].index(tm.states["u"]))
-        # greedy on Ĥ, ties to the lowest index
+        # greedy on Ĥ (ties at random)
         hv = tm.predict(p)["u"]
-        assert acts[-1] == int(np.argmax(hv)) and hv[acts[-1]] == hv.max()
+        assert hv[acts[-1]] >= hv.max() - 1e-9
     assert checked == 20
 
 
 def test_tamer_moves_toward_the_reinforcement() -> None:
-    tm = TamerLearner(P, PAPER_UNITS, seed=0)
-    assert tm.states == {"arm": "POS1", "hand": "open"}  # Ĥ = 0: ties, the first state
+    # the scripted tutor's window: the NP credits exactly the step it judged (d = 1)
+    tm = TamerLearner(P, PAPER_UNITS, TamerParams(delay_min=0.0, delay_max=0.1), seed=0)
     p = sparse_p(np.random.default_rng(1))
-    for _ in range(6):
-        tm.step(p)
-    assert tm.step(p, {"arm": -0.5})["arm"] == "POS2"  # POS1 punished; POS2..POS6 tie at 0
-    # all four credited steps saw p and POS1; credits sum to 1 and η = 1: Ĥ reaches h
-    assert tm.predict(p)["arm"][0] == pytest.approx(-0.5, abs=1e-12)
+    shown = tm.step(p)["arm"]
+    after = tm.step(p, {"arm": -0.5})["arm"]
+    arm = PAPER_UNITS["arm"]
+    # the reaction judged was punished to exactly h (η = 1, credit 1); the rest stay at 0
+    h = tm.predict(p)["arm"]
+    assert h[arm.index(shown)] == pytest.approx(-0.5, abs=1e-12)
+    assert after != shown and h[arm.index(after)] == 0.0
     np.testing.assert_array_equal(tm.last_step.acted["arm"], np.flatnonzero(p))
-    np.testing.assert_array_equal(tm.predict(p)["arm"][1:], 0.0)
-    for _ in range(6):
-        tm.step(p)
-    tm.step(p, {"arm": 0.5})
-    assert tm.predict(p)["arm"][1] == pytest.approx(0.5, abs=1e-12) and tm.states["arm"] == "POS2"
+    tm.step(p, {"arm": 0.5})  # rewards the reaction after the punishment
+    h = tm.predict(p)["arm"]
+    assert h[arm.index(after)] == pytest.approx(0.5, abs=1e-12)
+    assert all(tm.step(p)["arm"] == after for _ in range(20))  # now strictly best: kept
+
+
+def test_tamer_breaks_ties_at_random_by_seed() -> None:
+    """Ĥ = 0 everywhere: every step is a tie among all reactions, drawn uniformly from
+    (seed, unit, t); another seed draws differently, a reloaded learner the same."""
+    p = np.zeros(P)
+    arm = PAPER_UNITS["arm"]
+    runs = {}
+    for seed in (0, 1):
+        tm = TamerLearner(P, PAPER_UNITS, seed=seed)
+        runs[seed] = [tm.step(p)["arm"] for _ in range(400)]
+    counts = [runs[0].count(a) for a in arm]
+    assert min(counts) > 60  # 100 expected each; all four are drawn
+    assert runs[0] != runs[1]
+
+
+def test_tamer_tie_break_survives_save_and_load(tmp_path: Path) -> None:
+    p = np.zeros(P)
+    a = TamerLearner(P, PAPER_UNITS, seed=5)
+    for _ in range(7):
+        a.step(p)
+    a.save(tmp_path / "t.npz")
+    b = TamerLearner.load(tmp_path / "t.npz")
+    assert [a.step(p) for _ in range(30)] == [b.step(p) for _ in range(30)]
 
 
 def test_tamer_credits_nothing_without_history() -> None:
@@ -751,7 +775,7 @@ def test_tamer_credits_nothing_without_history() -> None:
     np.testing.assert_array_equal(tm.weights("arm"), 0.0)
     tm.step(p)
     tm.step(p, {"arm": -0.5})  # step 1 is now d = 3: credit 0.25
-    assert len(tm.last_step.acted["arm"]) == P and tm.weights("arm")[0, -1] < 0
+    assert len(tm.last_step.acted["arm"]) == P and tm.weights("arm")[:, -1].min() < 0
 
 
 @pytest.mark.parametrize(

@@ -110,6 +110,26 @@ def test_corrected_unit_rewarded_once_as_it_starts_the_right_reaction() -> None:
     assert [n for _, n in got].count({"arm": 0.5}) == 1
 
 
+def test_reward_earned_within_the_refractory_time_comes_when_it_ends() -> None:
+    """A learner that reacts on the very next step (TAMER, Ashby's systems) is rewarded
+    too: the reward waits out the refractory time (0.2 s = 2 steps), then comes once."""
+    tutor = start()
+    scenes = [scene(t) for t in range(1, 11)]  # punished at t = 10 (arm at POS5)
+    scenes += [scene(11, arm="POS5", arm_target="POS1", settled=False)]  # at once: t = 11
+    scenes += [scene(t, arm="POS2", arm_target="POS1", settled=False) for t in range(12, 20)]
+    got = nps_over(tutor, scenes)
+    assert got == [(10, {"arm": -0.5}), (12, {"arm": 0.5})]
+
+
+def test_owed_reward_dropped_if_the_unit_moves_on_meanwhile() -> None:
+    tutor = start()
+    scenes = [scene(t) for t in range(1, 11)]  # punished at t = 10
+    scenes += [scene(11, arm="POS5", arm_target="POS1", settled=False)]  # the right one...
+    scenes += [scene(12, arm="POS5", arm_target="POS2", settled=False)]  # ...given up at once
+    got = nps_over(tutor, scenes)
+    assert {"arm": 0.5} not in [n for _, n in got]
+
+
 def test_right_reaction_without_correction_gets_nothing() -> None:
     tutor = start()
     scenes = [scene(1), scene(2, arm="POS5", arm_target="POS1", settled=False)]

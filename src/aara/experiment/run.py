@@ -29,6 +29,18 @@ from aara.world.base import UNITS, Embodiment
 WORLDS = ("mujoco", "abstract")
 #: The learners that are AARA (one per update rule; ``params`` is their :class:`Params`).
 AARA_LEARNERS = {"aara": "threshold", "aara-multiplicative": "multiplicative"}
+#: What a learner is told of the scripted tutor's delay, unless its parameters say otherwise.
+#: TAMER's credit density models the delay of whoever gives the reinforcement (Knox & Stone
+#: fit theirs to people); here that is the scripted tutor, whose delay is known exactly
+#: (:attr:`ScriptedTutor.DELAY`): the NP credits the reaction it judged. A person teaching
+#: (``aara teach``) keeps Knox & Stone's human density. See docs/design.md §6.
+TUTOR_DELAY: dict[str, dict[str, float]] = {
+    "tamer": {
+        "delay": "uniform",
+        "delay_min": ScriptedTutor.DELAY[0],
+        "delay_max": ScriptedTutor.DELAY[1],
+    },
+}
 
 
 def make_world(name: str, **mujoco_options: Any) -> Embodiment:
@@ -118,7 +130,11 @@ def resolve_learner(
         )
     if learner_params is not None and not isinstance(learner_params, dict):
         raise ValueError(f"learner_params must be a dict, got {type(learner_params).__name__}")
-    probe = make_learner(learner, 1, UNITS, 0, **(learner_params or {}))
+    learner_params = dict(learner_params or {})
+    delay = TUTOR_DELAY.get(learner, {})
+    if not delay.keys() & learner_params.keys():  # the user's delay, if any, wins whole
+        learner_params.update(delay)
+    probe = make_learner(learner, 1, UNITS, 0, **learner_params)
     return learner, probe.params.to_dict()  # type: ignore[attr-defined]
 
 

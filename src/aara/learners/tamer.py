@@ -13,9 +13,11 @@ Our reading, one Ĥ per unit (a unit's NP is that unit's reinforcement):
   the abstractions plus a bias feature, a constant 1 as the last element (so that Ĥ can
   hold a reaction good or bad whatever is seen, like AARA's offset b; without it a unit
   seeing nothing could never be taught). w starts at 0.
-* **Acting.** Every time-step, each unit takes ``argmax_a Ĥ_i(p, a)`` (ties: the lowest
-  index). So every unit starts in its first reaction-state, and nothing is random (the
-  seed is only recorded).
+* **Acting.** Every time-step, each unit takes ``argmax_a Ĥ_i(p, a)``. Ties (values
+  within 1e-9 of the best, the rounding of the steps) are broken uniformly at random,
+  drawn afresh each time-step from (seed, unit, t): the usual convention for greedy
+  action selection (Sutton & Barto, *Reinforcement Learning*, §2.2), so that no reaction
+  is preferred for its place in the list. The paper does not say how it breaks ties.
 * **Credit assignment.** A reinforcement h arriving at time T credits the step whose
   reaction was on show from T − d·Δt to T − (d − 1)·Δt with
   ``c_d = ∫_{(d−1)Δt}^{dΔt} f(x) dx``, f the density of the human's delay and Δt = 0.1 s
@@ -41,7 +43,10 @@ k − 2, and so on; step k's own p is not credited (its reaction is chosen after
 and no step before the first one exists to be credited. **A tutor that judges at once**
 (the scripted tutor) gives its NP one step after the reaction it judges; with the human
 delay density d = 1 gets no credit and the NP is credited to the reactions of 0.2-0.6 s
-before. ``delay_min=0, delay_max=DT`` credits exactly the step judged.
+before. ``delay_min=0, delay_max=DT`` credits exactly the step judged, and is what
+``aara demo``, ``run`` and ``compare`` give TAMER under the scripted tutor: the density
+models the tutor's delay, and this tutor's is known (docs/design.md §6). The defaults
+below are Knox & Stone's human density, for a person teaching (``aara teach``).
 
 :attr:`last_step` ``.acted[unit]``: the abstraction elements whose Ĥ weights the NP
 changed (any of the unit's reactions). The bias weight is not an element: an NP credited
@@ -84,6 +89,15 @@ KIND = "tamer"
 DT = 0.1  # one world time-step, s (aara.world.base.DT; a learner imports no world)
 DELAYS: tuple[str, ...] = ("uniform", "gamma")
 MAX_WINDOW = 10_000
+TIE = 1e-9  # Ĥ values this close to the best count as tied (rounding of the steps)
+_TAG = 0x54414D45  # "TAME": this learner's random stream, apart from any other's
+
+
+def _words(x: int, n: int) -> list[int]:
+    """x as n little-endian 32-bit words (fixed width, so streams never collide)."""
+    return [(x >> (32 * i)) & 0xFFFFFFFF for i in range(n)]
+
+
 MAX_SECONDS = 3600.0
 
 
@@ -218,7 +232,7 @@ class TamerLearner(BaselineFacts):
         ``{unit: [reaction-state names]}``.
     params : TamerParams, optional
     seed : int, optional
-        Recorded only (TAMER draws nothing); None draws a fresh one.
+        The seed of the tie-breaking draws; None draws a fresh one.
 
     Examples
     --------
@@ -326,7 +340,9 @@ class TamerLearner(BaselineFacts):
         al = a.tolist()
         for i, (name, seg) in enumerate(zip(self._units, self._seg, strict=True)):
             vals = al[seg]
-            c = vals.index(max(vals))  # greedy, ties to the lowest index
+            top = max(vals)
+            best = [k for k, v in enumerate(vals) if v >= top - TIE]
+            c = best[0] if len(best) == 1 else best[self._tie_break(i, len(best))]
             self._c[i] = c
             out[name] = self._units[name][c]
         W = len(self._credit)
@@ -343,6 +359,12 @@ class TamerLearner(BaselineFacts):
             activations_after=self._per_unit(a),
         )
         return out
+
+    def _tie_break(self, i: int, n: int) -> int:
+        """Which of n tied reactions unit i takes at this step: uniform, drawn from
+        (seed, unit, t) alone, so that a saved and loaded learner draws the same."""
+        words = [_TAG, *_words(self._seed, 2), i, *_words(self._t, 2)]
+        return int(np.random.default_rng(np.random.SeedSequence(words)).integers(n))
 
     def _reinforce(self, i: int, h: float) -> np.ndarray:
         """Credit h to unit i's past steps; return the elements whose weights changed."""

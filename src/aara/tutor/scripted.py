@@ -12,7 +12,9 @@ Timing rules (robot time; :class:`TutorTiming`):
   mid-carry is punished as it opens, while the ball is still held).
 * **Reward.** A unit corrected in this occurrence of the situation that then *starts*
   the appropriate reaction gets +0.5, once, at once (the right reaction often ends the
-  situation, so a reward that waits for settling is never given).
+  situation, so a reward that waits for settling is never given). A reward earned within
+  the refractory time of the correction is given when that time ends, if the unit still
+  shows the right reaction (a learner that reacts on the next time-step is rewarded too).
 * **Flailing.** A unit that changes its reaction ``flail_changes`` times within
   ``flail_window`` without settling, unprompted (no NP to it meanwhile), and is now on a
   wrong reaction, gets −0.5.
@@ -34,6 +36,8 @@ from typing import Any
 from aara.tutor.base import NP_MAGNITUDE, Feedback, Tutor
 from aara.tutor.situations import Situation, classify, start_layout
 from aara.world.base import DT, UNITS, SceneState, TutorAction
+
+REWARD = "reward: started the right reaction"
 
 
 @dataclass(frozen=True)
@@ -85,7 +89,17 @@ class ScriptedTutor(Tutor):
     timing : TutorTiming, optional
     magnitude : float
         |n| of its NPs (the paper's 0.5).
+
+    Attributes
+    ----------
+    DELAY : tuple of float
+        The span of delays, s, between the reaction the tutor judges and its NP reaching
+        the learner: it judges the reaction just shown, and its NP arrives on the next
+        time-step, so ``(0, DT)``. A learner that credits reinforcement over a delay
+        density (TAMER) is given this one when this tutor teaches it (docs/design.md §6).
     """
+
+    DELAY: tuple[float, float] = (0.0, DT)
 
     def __init__(self, timing: TutorTiming | None = None, magnitude: float = NP_MAGNITUDE) -> None:
         self.timing = timing or TutorTiming()
@@ -106,6 +120,7 @@ class ScriptedTutor(Tutor):
         self._sit_since = self._t
         self._last_np = {u: -(10**9) for u in UNITS}
         self._corrected = {u: False for u in UNITS}
+        self._owed: dict[str, tuple[str, Situation]] = {}
         self._silenced: dict[str, str] = {}
         self._changes = {u: deque() for u in UNITS}
         self._trial = 0
@@ -132,6 +147,7 @@ class ScriptedTutor(Tutor):
             self._last_motion = t
         if sit.phase > self._phase:
             self._phase, self._progress_t = sit.phase, t
+        self._pay_owed(fb, scene)
         self._judge_started(fb, scene, sit)
         self._judge_flailing(fb, scene, sit)
         self._judge_settled(fb, scene, sit)
@@ -164,9 +180,23 @@ class ScriptedTutor(Tutor):
                 continue
             if started == want:
                 if self._corrected[unit]:
-                    self._np(fb, unit, +1, "reward: started the right reaction", context, scene)
+                    if self._in_refractory(unit):
+                        self._owed[unit] = (want, context)
+                    else:
+                        self._np(fb, unit, +1, REWARD, context, scene)
             else:
                 self._np(fb, unit, -1, "started a wrong reaction", context, scene)
+
+    def _pay_owed(self, fb: Feedback, scene: SceneState) -> None:
+        """Rewards earned during the refractory time, given when it ends if the unit still
+        shows the reaction it was rewarded for (a learner that reacts on the very next
+        time-step would otherwise never be rewarded)."""
+        for unit, (want, context) in list(self._owed.items()):
+            if scene.target(unit) != want:
+                del self._owed[unit]
+            elif not self._in_refractory(unit):
+                del self._owed[unit]
+                self._np(fb, unit, +1, REWARD + " (after the refractory time)", context, scene)
 
     def _judge_flailing(self, fb: Feedback, scene: SceneState, sit: Situation) -> None:
         """Unprompted changes back and forth, the unit never settling, now on a wrong one."""
@@ -239,6 +269,10 @@ class ScriptedTutor(Tutor):
     def _step_of(scene: SceneState) -> int:
         return round(scene.time / DT)
 
+    def _in_refractory(self, unit: str) -> bool:
+        refractory = max(1, self.timing.steps(self.timing.refractory))
+        return self._t - self._last_np[unit] < refractory
+
     def _note_change(self, unit: str, t: int) -> None:
         self._changes[unit].append(t)
 
@@ -246,8 +280,7 @@ class ScriptedTutor(Tutor):
         self, fb: Feedback, unit: str, sign: int, reason: str, sit: Situation, scene: SceneState
     ) -> None:
         t = self._t
-        refractory = max(1, self.timing.steps(self.timing.refractory))
-        if unit in fb.nps or t - self._last_np[unit] < refractory:
+        if unit in fb.nps or self._in_refractory(unit):
             return
         if self._silenced.get(unit) == sit.name:
             return
