@@ -232,6 +232,30 @@ COMMANDS: dict[str, dict[str, Any]] = {
         "--resume": None,
         **PAPER,
     },
+    "compare": {
+        "--learners": _mostly(
+            st.lists(
+                st.sampled_from(
+                    ["aara", "aara-multiplicative", "ultrastable", "accumulator", "tamer"]
+                ),
+                min_size=1,
+                max_size=2,
+                unique=True,
+            ).map(",".join),
+            st.sampled_from(["aara,aara", "", ",", "AARA", "tamer,", "nope"]),
+            JUNK,
+        ),
+        "--seeds": _mostly(
+            st.tuples(st.integers(0, 9), st.integers(0, 1)).map(lambda p: f"{p[0]}-{sum(p)}"),
+            st.sampled_from(["3-1", "-1", "", ",", "0-", "a", "0,0", f"0-{2**32}"]),
+            JUNK,
+        ),
+        "--jobs": _mostly(st.integers(1, 256).map(str), INTS, JUNK),
+        "--out": FOLDER_KINDS,
+        "--overwrite": None,
+        "--resume": None,
+        **{k: v for k, v in PAPER.items() if k not in ("--rule", "--max-steps")},
+    },
     "plot": {"--out": FIGURE_KINDS},
     "explain": {},
     "situations": {
@@ -342,8 +366,13 @@ def _allowed(command: str, argv: list[str], paths: list[str], box: Path) -> list
     def at(p: str) -> Path:
         return Path(os.path.abspath(box / p))
 
-    if command in ("demo", "run", "pictures"):
-        default = {"demo": "runs", "run": "runs/seeds", "pictures": "docs/images"}[command]
+    if command in ("demo", "run", "compare", "pictures"):
+        default = {
+            "demo": "runs",
+            "run": "runs/seeds",
+            "compare": "runs/compare",
+            "pictures": "docs/images",
+        }[command]
         return [at(out if out is not None else default)]
     if command == "plot":
         return [at(out)] if out is not None else [at(p) / "figure5.png" for p in paths]

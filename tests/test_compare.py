@@ -161,6 +161,33 @@ def test_resume_keeps_the_finished_runs(made: Path, tmp_path: Path, capsys) -> N
     assert result["learners"]["aara"]["runs"] == 2
 
 
+def test_overwrite_replaces_the_comparison_and_nothing_else(
+    made: Path, tmp_path: Path, capsys
+) -> None:
+    out = tmp_path / "cmp"
+    shutil.copytree(made, out)
+    assert run_compare(out, "aara", "1", "--overwrite") == 0
+    assert sorted(p.name for p in out.iterdir() if p.name != "writer.lock") == [
+        "aara",
+        "compare.json",
+        "compare.parquet",
+        "compare.png",
+    ]
+    assert [p.name for p in (out / "aara").iterdir()] == ["seed1"]  # the rest removed
+    pd.testing.assert_frame_equal(table(out), rows_of(table(made), "aara", 1))
+    # with a foreign entry it refuses, removing nothing
+    (out / "notes.txt").write_text("mine")
+    before = snapshot(out)
+    capsys.readouterr()
+    assert run_compare(out, "aara", "1", "--overwrite") == 2
+    assert "not a comparison's folder" in capsys.readouterr().err
+    assert snapshot(out) == before
+    # and --overwrite with --resume is a usage error
+    assert run_compare(out, "aara", "1", "--overwrite", "--resume") == 2
+    assert "not allowed with argument --overwrite" in capsys.readouterr().err
+    assert snapshot(out) == before
+
+
 def test_a_baselines_run_is_drawn_and_explained_as_far_as_it_goes(made: Path, tmp_path) -> None:
     rec = load_run(made / "ultrastable" / "seed0")
     assert rec.steps["l_arm"].isna().all()  # Ashby's system has no lability

@@ -267,7 +267,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     run_kwargs = {"world": args.world, "protocol": protocol, "max_steps": max_steps_for(protocol)}
     shared = {n: _comparable(settings(learner=n, **run_kwargs)) for n in learners}
     try:  # refuse before anything is touched
-        plan_compare(out, learners, seeds, shared, resume=args.resume)
+        plan_compare(out, learners, seeds, shared, resume=args.resume, overwrite=args.overwrite)
     except (RunFolderError, OSError) as exc:
         return _error(exc)
     argv = getattr(args, "argv", None)
@@ -280,6 +280,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             protocol=protocol,
             jobs=args.jobs,
             resume=args.resume,
+            overwrite=args.overwrite,
             command=["aara", *argv] if argv is not None else list(sys.argv),
         )
     except (RunFolderError, OSError) as exc:
@@ -469,9 +470,15 @@ def build_parser() -> argparse.ArgumentParser:
         type=out_folder,
         default="runs/compare",
         help="folder for the comparison (default runs/compare); must be new or empty "
-        "unless --resume",
+        "unless --resume or --overwrite",
     )
-    p.add_argument(
+    again = p.add_mutually_exclusive_group()
+    again.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the comparison in --out (its runs and files are removed first)",
+    )
+    again.add_argument(
         "--resume",
         action="store_true",
         help="keep the runs that finished (same options as the first time), make the "

@@ -36,6 +36,7 @@ import numpy as np
 from aara.experiment.aggregate import (
     _comparable,
     _error_text,
+    _listing,
     collect_runs,
     plan_runs,
     run_in_processes,
@@ -43,6 +44,7 @@ from aara.experiment.aggregate import (
 from aara.experiment.protocol import PAPER, Protocol
 from aara.experiment.records.base import (
     LOCK_NAME,
+    NotARunFolderError,
     write_json_atomic,
 )
 from aara.experiment.records.folders import (
@@ -175,15 +177,19 @@ def plan_compare(
     seeds: Sequence[int],
     shared: dict[str, dict[str, Any]],
     resume: bool = False,
+    overwrite: bool = False,
 ) -> tuple[list[tuple[str, int]], list[tuple[str, int]]]:
     """Check, without touching anything, that the comparison can be made in ``out``;
     returns the (learner, seed) runs to make and those kept (``resume``: finished with
-    the same settings, ``shared[learner]``).
+    the same settings, ``shared[learner]``; ``overwrite``: none kept, all made again).
 
     Raises
     ------
+    ValueError
+        Both ``resume`` and ``overwrite``.
     RunExistsError
-        ``out`` holds runs or a comparison, and ``resume`` is not given.
+        ``out`` holds runs or a comparison, and neither ``resume`` nor ``overwrite`` is
+        given.
     NotARunFolderError
         ``out`` is a file, or holds anything but a comparison's runs and files.
     RunInUseError
@@ -191,6 +197,8 @@ def plan_compare(
     RunFolderError
         ``resume``: a finished run was made with other settings (names the field).
     """
+    if resume and overwrite:
+        raise ValueError("overwrite and resume exclude each other")
     return plan_runs(
         out,
         [(name, s) for name in learners for s in seeds],
@@ -199,11 +207,30 @@ def plan_compare(
         folder_kind="a comparison's folder",
         exists=(
             "already holds a comparison ({what}); pass --resume to finish it, "
-            "or choose another --out"
+            "--overwrite to replace it, or choose another --out"
         ),
-        hint="or choose another --out",
+        hint="or pass --overwrite, or choose another --out",
         resume=resume,
+        overwrite=overwrite,
     )
+
+
+def _clear_comparison(out: Path) -> None:
+    """Remove a comparison's runs and files (nothing else: a foreign entry is refused)."""
+    runs, foreign = _entries(out)
+    if foreign:
+        raise NotARunFolderError(
+            f"{out} is not a comparison's folder (it holds {_listing(foreign)}); "
+            "refusing to remove it"
+        )
+    for folder in runs.values():
+        remove_run(folder)
+    for name in NAMES:
+        sub = out / name
+        if sub.is_dir() and not any(sub.iterdir()):
+            sub.rmdir()
+    for name in COMPARE_FILES - {LOCK_NAME}:
+        (out / name).unlink(missing_ok=True)
 
 
 # --------------------------------------------------------------------------- running
@@ -218,6 +245,7 @@ def compare(
     echo: Callable[[str], None] = print,
     command: Sequence[str] | None = None,
     figure: bool = True,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Teach every learner with every seed (the paper's protocol by default); write
     ``compare.parquet``, ``compare.json`` and ``compare.png``; return ``compare.json``'s
@@ -243,6 +271,9 @@ def compare(
         The command line, recorded in ``compare.json``.
     figure : bool
         Draw each run's Figure 5.
+    overwrite : bool
+        Replace a comparison in ``out`` (its runs and files are removed first; anything
+        else in ``out`` is refused). Excludes ``resume``.
 
     Raises
     ------
@@ -274,13 +305,16 @@ def compare(
         for name in learners
     }
     out = Path(out)
-    to_run, kept = plan_compare(out, learners, seeds, shared, resume=resume)
+    to_run, kept = plan_compare(out, learners, seeds, shared, resume=resume, overwrite=overwrite)
 
     def prepare(folder: Path) -> None:
+        if overwrite:
+            _clear_comparison(folder)
+            return
         for name, s in to_run:
             remove_run(run_folder(folder, name, s))
 
-    lock = claim_folder(out, overwrite=resume, clear=prepare)
+    lock = claim_folder(out, overwrite=resume or overwrite, clear=prepare)
     t0 = time.perf_counter()
     total = len(learners) * len(seeds)
     errors: dict[tuple[str, int], BaseException] = {}
