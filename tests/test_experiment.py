@@ -162,7 +162,7 @@ def test_protocol_paper_and_validation() -> None:
     assert [v.env for v in p.visits[8:]] == ["E1", "E2", "E3"] * 3
     assert all(v.max_trials == 1 for v in p.visits[8:])
     with pytest.raises(ValueError, match="unknown environment"):
-        VisitPlan("E7")
+        Protocol((VisitPlan("E7"),))
     assert [v.env for v in Protocol.parse("E1,E3").visits] == ["E1", "E3"]
 
 

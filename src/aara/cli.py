@@ -56,7 +56,7 @@ examples:
 """
 
 
-def _protocol_args(p: argparse.ArgumentParser) -> None:
+def _protocol_args(p: argparse.ArgumentParser, tasks: bool = False) -> None:
     """The world and the protocol (``aara demo``, ``run`` and ``compare``)."""
     p.add_argument(
         "--world",
@@ -73,19 +73,39 @@ def _protocol_args(p: argparse.ArgumentParser) -> None:
         help="cap on trials per visit; a visit that reaches it is recorded as not "
         "learned and the run goes on (default 25; at least 4 with --protocol paper)",
     )
+    if tasks:
+        p.add_argument(
+            "--tasks",
+            default="E1,E2,E3",
+            metavar="FILE_OR_NAME[,...]",
+            help="the tasks taught: shipped names (E1, E2, E3) or task files (.toml; "
+            "docs/design.md §4, 'Writing a task'), comma-separated (default E1,E2,E3)",
+        )
     p.add_argument(
         "--protocol",
-        type=protocol_spec,
+        type=_visit_list if tasks else protocol_spec,
         default="paper",
-        help="'paper' (E1 E2 E1 E2 E3 E1 E2 E3, then E4) or a list like E1,E2",
+        help="'paper' (E1 E2 E1 E2 E3 E1 E2 E3, then E4) or a list like E1,E2"
+        + (" (names of --tasks)" if tasks else ""),
     )
+
+
+def _visit_list(text: str) -> str:
+    """``--protocol`` of ``aara demo`` and ``run``: ``paper`` or task names like ``E1,E2``
+    (checked against ``--tasks`` once they are read)."""
+    envs = [e.strip() for e in text.split(",")]
+    if text != "paper" and (not envs or not all(envs)):
+        raise argparse.ArgumentTypeError(
+            f"expected 'paper' or a list of task names like E1,E2, got {text!r}"
+        )
+    return text
 
 
 def _paper_args(p: argparse.ArgumentParser) -> None:
     """The options of one experiment (``aara demo`` and ``run``)."""
     from aara.learners.registry import NAMES
 
-    _protocol_args(p)
+    _protocol_args(p, tasks=True)
     p.add_argument(
         "--learner",
         choices=NAMES,
@@ -114,21 +134,36 @@ class UsageError(Exception):
 
 
 def _protocol(args: argparse.Namespace):
-    """The protocol of ``--protocol`` and ``--max-trials``."""
+    """The protocol of ``--protocol``, ``--max-trials`` and ``--tasks`` (read here: a task
+    file with a mistake is a one-line error naming its line)."""
     from aara.experiment.protocol import Protocol
+    from aara.tutor.taskfile import TaskFileError, load_tasks
 
     if args.max_trials < 4 and args.protocol == "paper":
         raise UsageError(
             "argument --max-trials: must be >= 4 with --protocol paper "
             "(visits end after 4 NP-free trials)"
         )
+    tasks = None
+    if getattr(args, "tasks", None) is not None:
+        try:
+            tasks = tuple(load_tasks(args.tasks).values())
+        except TaskFileError as exc:
+            raise UsageError(f"argument --tasks: {_one_line(str(exc))}") from None
     try:
         protocol = Protocol.parse(
-            args.protocol, max_trials=args.max_trials, leave_after=min(4, args.max_trials)
+            args.protocol,
+            max_trials=args.max_trials,
+            leave_after=min(4, args.max_trials),
+            tasks=tasks,
         )
     except ValueError as exc:
         raise UsageError(f"argument --protocol: {exc}") from None
     return protocol
+
+
+def _one_line(text: str) -> str:
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def _build_kwargs(args: argparse.Namespace) -> dict:

@@ -53,8 +53,23 @@ from aara.experiment.records.reader import (
 
 #: The arguments of :func:`~aara.experiment.run.settings` among ``run_seeds``' kwargs.
 SETTINGS = ("world", "params", "timing", "protocol", "max_steps", "learner", "learner_params")
-#: What a ``config.json`` that lacks a setting held (records made before it existed).
-RECORDED_DEFAULTS: dict[str, Any] = {"learner": "aara"}
+
+
+def _shipped_tasks_of(config: dict[str, Any]) -> Any:
+    """The ``"tasks"`` of a record made before tasks were files: the shipped E1, E2, E3
+    (today's files give exactly the situations the code gave then) that it visited."""
+    from aara.experiment.protocol import Protocol, VisitPlan
+
+    try:
+        visits = tuple(VisitPlan(**v) for v in config["protocol"]["visits"])
+        return _comparable(Protocol(visits).tasks_record())
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+#: What a ``config.json`` that lacks a setting held (records made before it existed); a
+#: callable gives it from the rest of the record.
+RECORDED_DEFAULTS: dict[str, Any] = {"learner": "aara", "tasks": _shipped_tasks_of}
 
 #: The figures compared across seeds, as (key in summary["totals"], label).
 METRICS = (
@@ -271,12 +286,19 @@ def plan_runs(
     return run, keep
 
 
+def _recorded(config: dict[str, Any], key: str) -> Any:
+    if key in config:
+        return config[key]
+    default = RECORDED_DEFAULTS.get(key)
+    return default(config) if callable(default) else default
+
+
 def check_settings(folder: Path, config: Any, shared: dict[str, Any], hint: str) -> None:
     """Raise :class:`RunFolderError` naming the first setting of ``shared`` that the run in
     ``folder`` (its ``config.json``: ``config``) was not made with; ``hint`` ends the
     message (what else the user may do)."""
     for key, want in shared.items():
-        got = config.get(key, RECORDED_DEFAULTS.get(key)) if isinstance(config, dict) else None
+        got = _recorded(config, key) if isinstance(config, dict) else None
         if got != want:
             raise RunFolderError(
                 f"{folder} was run with another {key!r} ({_short(got)}, not "

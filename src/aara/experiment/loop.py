@@ -38,7 +38,6 @@ from aara.experiment.records import RunWriter
 from aara.learners.base import Learner, give_context
 from aara.model.report import StepReport
 from aara.tutor.base import Feedback, Tutor
-from aara.tutor.situations import start_layout
 from aara.world.base import BALLS, Embodiment, Observation, SceneState, TutorAction
 
 Perceive = Callable[[Observation], np.ndarray]
@@ -337,7 +336,7 @@ class Experiment:
 
     def _run(self, progress: Progress | None) -> None:
         loop, book, plans = self.loop, self.book, self.protocol.visits
-        loop.begin(self.seed, start_layout(plans[0].env), label=plans[0].env)
+        loop.begin(self.seed, dict(self.protocol.task(plans[0].env).start), label=plans[0].env)
         vi = 0
         self._begin_visit(vi)
         pending: dict[str, float] = {}

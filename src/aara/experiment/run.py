@@ -5,7 +5,9 @@ This is what ``aara demo``, ``aara run`` and ``aara compare`` call. The learner 
 by default, or any of :data:`aara.learners.registry.NAMES` (``learner=``): the same world,
 perception, scripted tutor and protocol teach each. ``config.json`` records it as
 ``"learner"`` (its name) and ``"params"`` (its parameters: :class:`aara.Params` for AARA,
-the baseline's own otherwise).
+the baseline's own otherwise), and the tasks taught whole as ``"tasks"`` (name -> the task
+file's contents, :func:`aara.tutor.taskfile.table_to_data`; the protocol's
+:attr:`~aara.experiment.protocol.Protocol.tasks`).
 """
 
 from __future__ import annotations
@@ -155,13 +157,14 @@ def settings(
     learner_params: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """What, besides the seed, decides a run's results: the fields of ``config.json`` that
-    runs of one experiment share (``aara run --resume`` and ``aara compare --resume``
-    check them). A record without ``"learner"`` (made before there was a choice) is AARA's.
+        runs of one experiment share (``aara run --resume`` and ``aara compare --resume``
+        check them). A record without ``"learner"`` (made before there was a choice) is AARA's;
+    one without ``"tasks"`` (made before tasks were files) taught the shipped E1, E2, E3.
 
-    Raises
-    ------
-    ValueError
-        See :func:`resolve_learner`.
+        Raises
+        ------
+        ValueError
+            See :func:`resolve_learner`.
     """
     name, full = resolve_learner(learner, params, learner_params)
     timing = timing or TutorTiming()
@@ -172,6 +175,7 @@ def settings(
         "params": full,
         "tutor": {"kind": "scripted", "timing": asdict(timing)},
         "protocol": protocol.to_dict(),
+        "tasks": protocol.tasks_record(),
         "max_steps": max_steps,
     }
 
@@ -239,6 +243,7 @@ def run_experiment(
             "model_seed": model.seed,
             "tutor": shared["tutor"],
             "protocol": shared["protocol"],
+            "tasks": shared["tasks"],
             "max_steps": max_steps,
             "versions": versions(),
             "argv": sys.argv,
@@ -251,7 +256,7 @@ def run_experiment(
         env,
         perception,
         model,
-        ScriptedTutor(timing),
+        ScriptedTutor(timing, tables=protocol.tables),
         protocol,
         writer,
         seed=seed,

@@ -30,11 +30,14 @@ more NPs in that situation.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
+from types import MappingProxyType
 from typing import Any
 
 from aara.tutor.base import NP_MAGNITUDE, Feedback, Tutor
-from aara.tutor.situations import Situation, classify, start_layout
+from aara.tutor.situations import TABLES, Situation
+from aara.tutor.table import Table
 from aara.world.base import DT, UNITS, SceneState, TutorAction
 
 REWARD = "reward: started the right reaction"
@@ -89,6 +92,9 @@ class ScriptedTutor(Tutor):
     timing : TutorTiming, optional
     magnitude : float
         |n| of its NPs (the paper's 0.5).
+    tables : mapping, optional
+        ``{env: Table}``: the tasks it can teach, by name (default: the shipped E1, E2,
+        E3, :data:`aara.tutor.situations.TABLES`).
 
     Attributes
     ----------
@@ -101,21 +107,33 @@ class ScriptedTutor(Tutor):
 
     DELAY: tuple[float, float] = (0.0, DT)
 
-    def __init__(self, timing: TutorTiming | None = None, magnitude: float = NP_MAGNITUDE) -> None:
+    def __init__(
+        self,
+        timing: TutorTiming | None = None,
+        magnitude: float = NP_MAGNITUDE,
+        tables: Mapping[str, Table] | None = None,
+    ) -> None:
         self.timing = timing or TutorTiming()
         if not magnitude > 0:
             raise ValueError(f"magnitude must be > 0, got {magnitude!r}")
         self.magnitude = float(magnitude)
+        tables = TABLES if tables is None else tables
+        if not isinstance(tables, Mapping) or not tables:
+            raise ValueError("tables must be a non-empty mapping env -> Table")
+        for env, t in tables.items():
+            if not isinstance(t, Table) or t.env != env:
+                raise ValueError(f"tables[{env!r}] must be the Table of {env!r}, got {t!r}")
+        self.tables: Mapping[str, Table] = MappingProxyType(dict(tables))
         self.env: str | None = None
         self._t = 0
 
     # ------------------------------------------------------------------ visits
     def begin_visit(self, env: str, scene: SceneState) -> list[TutorAction]:
-        classify(env, scene)  # validates env
+        self._table(env)  # validates env
         self.env = env
         self._t = self._step_of(scene)
         self._prev_scene: SceneState | None = scene
-        self._prev_sit: Situation | None = classify(env, scene)
+        self._prev_sit: Situation | None = self._classify(env, scene)
         self._last_motion = self._t
         self._sit_since = self._t
         self._last_np = {u: -(10**9) for u in UNITS}
@@ -125,7 +143,7 @@ class ScriptedTutor(Tutor):
         self._changes = {u: deque() for u in UNITS}
         self._trial = 0
         self._new_trial()
-        return layout_actions(scene, start_layout(env))
+        return layout_actions(scene, self._start_layout(env))
 
     def _new_trial(self) -> None:
         self._trial += 1
@@ -140,7 +158,7 @@ class ScriptedTutor(Tutor):
         if self.env is None:
             raise RuntimeError("begin_visit() first")
         t = self._t = self._step_of(scene)
-        sit = classify(self.env, scene)
+        sit = self._classify(self.env, scene)
         fb = Feedback(situation=sit.name, appropriate={u: sit.appropriate(u) for u in UNITS})
         self._see(sit)
         if not scene.still:
@@ -250,13 +268,13 @@ class ScriptedTutor(Tutor):
         """End the trial as reset, lay out the start again, begin the next trial."""
         assert self.env is not None
         fb.events.append(self._end_trial("reset", why))
-        fb.actions.extend(layout_actions(scene, start_layout(self.env)))
+        fb.actions.extend(layout_actions(scene, self._start_layout(self.env)))
         self._new_trial()
 
     def look(self, scene: SceneState) -> None:
         if self.env is None:
             return
-        sit = classify(self.env, scene)
+        sit = self._classify(self.env, scene)
         self._see(sit)
         self._prev_scene, self._prev_sit = scene, sit
 
@@ -265,6 +283,20 @@ class ScriptedTutor(Tutor):
             self._silenced[unit] = self._prev_sit.name
 
     # ------------------------------------------------------------------ helpers
+    def _table(self, env: str) -> Table:
+        try:
+            return self.tables[env]
+        except (KeyError, TypeError):
+            raise ValueError(
+                f"unknown environment {env!r}; expected one of {tuple(self.tables)}"
+            ) from None
+
+    def _classify(self, env: str, scene: SceneState) -> Situation:
+        return self._table(env).classify(scene)
+
+    def _start_layout(self, env: str) -> dict[str, str | None]:
+        return dict(self._table(env).start)
+
     @staticmethod
     def _step_of(scene: SceneState) -> int:
         return round(scene.time / DT)

@@ -25,18 +25,45 @@ sees in a :class:`~aara.world.base.SceneState`.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field, fields
+from itertools import product
 from types import MappingProxyType
 from typing import NamedTuple
 
-from aara.world.base import ARM_POSTURES, BALLS, UNITS, WHERE, SceneState, TutorAction
+from aara.world.base import (
+    ARM_POSTURES,
+    BALLS,
+    UNITS,
+    WHERE,
+    ArmState,
+    BallState,
+    HandState,
+    SceneState,
+    TutorAction,
+)
 
 #: Where the tutor can put a ball, and where a ball can be at a trial's start
 #: (``"hand"``: into the open hand at POS5).
 PUT_PLACES: tuple[str, ...] = ("POS1", "POS3", "hand")
 #: The hand as a person sees it.
 HAND_LOOKS: tuple[str, ...] = ("open", "closed", "moving")
+
+
+def _rebuild(cls: type, kwargs: dict) -> object:
+    return cls(**kwargs)
+
+
+class _Picklable:
+    """Pickled as the constructor's arguments (read-only mappings as plain dicts), so that
+    a description goes to another process (``aara run`` runs seeds in processes)."""
+
+    def __reduce__(self) -> tuple:
+        kwargs = {
+            f.name: dict(v) if isinstance(v := getattr(self, f.name), MappingProxyType) else v
+            for f in fields(self)  # type: ignore[arg-type]
+        }
+        return (_rebuild, (type(self), kwargs))
 
 
 # --------------------------------------------------------------------------- the result
@@ -186,7 +213,7 @@ def _places(arg: str, ball: str, places: str | Iterable[str]) -> tuple[str, ...]
 
 
 @dataclass(frozen=True, kw_only=True)
-class When:
+class When(_Picklable):
     """What a person at the table sees, as conditions that must all hold (none: always).
 
     Parameters
@@ -273,6 +300,35 @@ class When:
 ALWAYS = When()
 
 
+def seen_scenes() -> Iterator[SceneState]:
+    """One scene for each combination of what a :class:`When` reads: where each ball is
+    (``WHERE``), which ball the hand holds (or none), the hand open, closed or moving, and
+    the arm settled at each posture or moving towards it (a named condition of
+    :data:`CONDITIONS` reads no more than these; one that does must extend them).
+
+    Two conditions can both hold in some scene exactly when both hold in one of these, and
+    a condition holds in some scene exactly when it holds in one of these: the task files'
+    checks (:mod:`aara.tutor.taskfile`) read them.
+    """
+    hands = [
+        HandState(state=state, target="open" if state == "moving" else state, holding=held)
+        for state in HAND_LOOKS
+        for held in (None, *BALLS)
+    ]
+    arms = [
+        ArmState(nearest=posture, target=posture, settled=settled)
+        for posture in ARM_POSTURES
+        for settled in (True, False)
+    ]
+    for places in product(WHERE, repeat=len(BALLS)):
+        balls = {
+            b: BallState(b, (0.0, 0.0, 0.0), w, 0.4 if w == "rolling" else 0.0)
+            for b, w in zip(BALLS, places, strict=True)
+        }
+        for hand, arm in product(hands, arms):
+            yield SceneState(time=0.0, balls=balls, arm=arm, hand=hand)
+
+
 @dataclass(frozen=True)
 class Setup:
     """One of the tutor's hand actions on the balls, done when ``when`` holds.
@@ -309,7 +365,7 @@ Reaction = str | Rule  # a fixed reaction of the unit, or a named rule
 
 
 @dataclass(frozen=True, kw_only=True)
-class Row:
+class Row(_Picklable):
     """One situation of an environment's table.
 
     Parameters
@@ -385,7 +441,7 @@ def _setups(where: str, setups: Iterable[Setup]) -> tuple[Setup, ...]:
 
 
 @dataclass(frozen=True, kw_only=True)
-class Table:
+class Table(_Picklable):
     """One environment's table: its task, start layout, phases and situations.
 
     Parameters
