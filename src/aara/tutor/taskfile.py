@@ -130,8 +130,8 @@ class _Lines:
             return None
         head, rest = path[0], list(path[1:])
         arrays = [i for i, arr, h in self.headers if arr and h == head]
-        if rest and isinstance(rest[0], int) and arrays:
-            n = rest.pop(0)
+        if arrays:
+            n = rest.pop(0) if rest and isinstance(rest[0], int) else 0
             if n >= len(arrays):
                 return None
             lo = arrays[n]
