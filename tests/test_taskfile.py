@@ -240,9 +240,9 @@ def test_a_bad_task_file_at_the_command_line(tmp_path: Path, capsys) -> None:
 def test_the_protocol_names_the_tasks(tmp_path: Path, capsys) -> None:
     common = ["demo", "--world", "abstract", "--out", str(tmp_path / "d")]
     assert main([*common, "--tasks", "E1,E2", "--protocol", "E3"]) == 2
-    assert "argument --protocol: unknown environment 'E3'; expected one of ('E1', 'E2')" in (
-        capsys.readouterr().err
-    )
+    err = capsys.readouterr().err
+    assert "argument --protocol: expected 'paper' or a list of E1, E2 (the names of" in err
+    assert "got 'E3'" in err
     assert main([*common, "--tasks", str(_mine(tmp_path))]) == 2  # paper needs E1-E3
     assert "the paper protocol visits E1, E2, E3; no task E1, E2, E3 among mine" in (
         capsys.readouterr().err

@@ -150,6 +150,14 @@ def _protocol(args: argparse.Namespace):
             tasks = tuple(load_tasks(args.tasks).values())
         except TaskFileError as exc:
             raise UsageError(f"argument --tasks: {_one_line(str(exc))}") from None
+    if tasks is not None and args.protocol != "paper":
+        names = [t.env for t in tasks]
+        unknown = [e.strip() for e in args.protocol.split(",") if e.strip() not in names]
+        if unknown:
+            raise UsageError(
+                f"argument --protocol: expected 'paper' or a list of {', '.join(names)} "
+                f"(the names of --tasks) like {names[0]},..., got {unknown[0]!r}"
+            )
     try:
         protocol = Protocol.parse(
             args.protocol,
