@@ -243,13 +243,15 @@ def _fresh(path: Path) -> Path:
 
 def visit_table(summary: dict) -> str:
     """The visits of a run beside the paper's figures."""
+    names = [f"{v['env']}#{v['occurrence']}" for v in summary["visits"]]
+    w = max([4, *map(len, names)]) + 1  # the paper's "E1#1 " as before; a task's name may be longer
     lines = [
-        f"{'visit':<7}{'env':<5}{'phase':<6}{'steps':>7}{'trials':>8}{'NP-free':>9}"
+        f"{'visit':<7}{'env':<{w}}{'phase':<6}{'steps':>7}{'trials':>8}{'NP-free':>9}"
         f"{'NP+':>6}{'NP-':>6}{'resets':>8}  learned"
     ]
-    for i, v in enumerate(summary["visits"], 1):
+    for i, (v, name) in enumerate(zip(summary["visits"], names, strict=True), 1):
         lines.append(
-            f"{i:<7}{v['env'] + '#' + str(v['occurrence']):<5}{v['phase']:<6}{v['steps']:>7}"
+            f"{i:<7}{name:<{w}}{v['phase']:<6}{v['steps']:>7}"
             f"{v['trials']:>8}{v['np_free_trials']:>9}{v['np_positive']:>6}{v['np_negative']:>6}"
             f"{v['trials_reset']:>8}  {'yes' if v['learned'] else 'NO'}"
         )
