@@ -157,14 +157,14 @@ def settings(
     learner_params: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """What, besides the seed, decides a run's results: the fields of ``config.json`` that
-        runs of one experiment share (``aara run --resume`` and ``aara compare --resume``
-        check them). A record without ``"learner"`` (made before there was a choice) is AARA's;
+    runs of one experiment share (``aara run --resume`` and ``aara compare --resume``
+    check them). A record without ``"learner"`` (made before there was a choice) is AARA's;
     one without ``"tasks"`` (made before tasks were files) taught the shipped E1, E2, E3.
 
-        Raises
-        ------
-        ValueError
-            See :func:`resolve_learner`.
+    Raises
+    ------
+    ValueError
+        See :func:`resolve_learner`.
     """
     name, full = resolve_learner(learner, params, learner_params)
     timing = timing or TutorTiming()
