@@ -8,6 +8,7 @@ Subcommands::
     aara plot        redraw Figure 5 from a run folder
     aara explain     why a run needed the NPs it needed (situations, overlaps)
     aara situations  what the robot's eye sees in each situation (visibility check)
+    aara tasks check whether the eye can tell apart what task files want (conflicts)
     aara pictures    the scene and eye-view images for the README
     aara postures    re-solve the arm's four postures by inverse kinematics and check them
     aara teach       teach the robot yourself, in the browser
@@ -551,6 +552,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("run", type=run_folder, help="a run folder")
     p.set_defaults(func=cmd_explain)
+
+    from aara.survey import taskcheck
+
+    p = sub.add_parser("tasks", help="task files: check them before teaching")
+    tasks = p.add_subparsers(dest="tasks_command", metavar="{check}", required=True)
+    p = tasks.add_parser(
+        "check",
+        help="can the eye tell apart what the tasks want told apart (conflicts)",
+        description="Stage every situation of the tasks on the world; per unit and pair of "
+        "situations that want different reactions, say whether some element >= alpha tells "
+        "them apart. Two tasks that want different reactions to what looks the same are in "
+        "conflict. Exit status 0: no conflict; 1: conflicts (or unteachable or unseen "
+        "states); 2: a bad task file (file:line: reason).",
+    )
+    taskcheck.add_arguments(p)
+    p.set_defaults(func=taskcheck.run)
 
     p = sub.add_parser("situations", help="what the eye sees in each situation", add_help=False)
     p.set_defaults(func=_forward("aara.survey.visibility"))
