@@ -40,6 +40,10 @@ Scenes that **cannot** be staged, and why:
 - *impossible*: a ball held by an open hand, a held ball that the hand does not hold (or
   the other way round), a ball in the open hand away from POS5 or with the hand closed,
   two balls at one place.
+- *not held by the world*: staged, but after settling the world shows another scene. On
+  the simulated iCub a ball alone at POS4 rolls on (it rests there only against the other
+  ball at POS3), and a ball at POS1 or POS6 is knocked away by the other ball held in the
+  hand at that posture.
 
 A task presents a staged scene when the scene's situation is on the task (it has a phase:
 not the ``reset`` situation, which the tutor lays out again) and the task's own
@@ -72,7 +76,7 @@ import numpy as np
 
 from aara.survey.visibility import default_alpha
 from aara.tutor.table import Table, seen_scenes
-from aara.tutor.taskfile import TaskFileError, load_tasks
+from aara.tutor.taskfile import TaskFileError, describe_scene, load_tasks
 from aara.world.abstract import GRASP_CLOSURE, AbstractTabletop
 from aara.world.base import ARM_POSTURES, BALLS, DT, HAND_STATES, Observation, SceneState
 
@@ -105,6 +109,7 @@ REASONS: tuple[str, ...] = (
     "impossible",
     "the tutor's setup changes it",
     "off the task",
+    "not held by the world",
 )
 
 Wants = tuple[str | None, str | None]  # (arm, hand); None: the tutor does not care
@@ -198,8 +203,8 @@ class Plan:
     not_staged : dict
         Per task, per situation: ``{reason: number of scenes}`` for the scenes of
         ``seen_scenes()`` it matches that are not staged (see the module docstring);
-        reasons: ``"in motion"``, ``"no place to rest"``, ``"impossible"``, ``"off the
-        task"``, ``"the tutor's setup changes it"``.
+        reasons: :data:`REASONS` (:func:`check_tasks` adds ``"not held by the world"``:
+        staged, but the world did not hold it as asked).
     """
 
     scenes: dict[str, dict[str, list[Scene]]] = field(default_factory=dict)
@@ -566,7 +571,10 @@ def check_tasks(
     seconds = time.perf_counter() - t0
     states = []
     for env, table in tables.items():
-        for scenes in todo.scenes[env].values():
+        for name_s, scenes in todo.scenes[env].items():
+            lost = sum(not staged[sc].held for sc in scenes)
+            if lost:
+                todo.not_staged[env][name_s]["not held by the world"] = lost
             for sc in scenes:
                 st = staged[sc]
                 if not st.held:
@@ -637,7 +645,7 @@ def to_json(report: Report) -> dict:
         "unteachable": [str(p) for p in report.unteachable],
         "unseen": [s.label for s in report.unseen],
         "not_held": [
-            {"asked": s.scene.label, "seen": list(_signature(s.seen))} for s in report.not_held
+            {"asked": s.scene.label, "seen": describe_scene(s.seen)} for s in report.not_held
         ],
         "ok": report.ok,
     }
@@ -669,7 +677,7 @@ def print_report(report: Report, out=None) -> None:
             say(f"  {'':<11} closest [{a.staged.scene.label}] vs [{b.staged.scene.label}]")
     say()
     for s in report.not_held:
-        say(f"NOT HELD: [{s.scene.label}] staged, the world shows {_signature(s.seen)}")
+        say(f"NOT HELD: [{s.scene.label}] staged, the world shows {describe_scene(s.seen)}")
     for p in report.conflicts + report.unteachable:
         say(str(p))
     for s in report.unseen:
