@@ -74,7 +74,6 @@ from itertools import combinations_with_replacement
 
 import numpy as np
 
-from aara.survey.visibility import default_alpha
 from aara.tutor.table import Table, seen_scenes
 from aara.tutor.taskfile import TaskFileError, describe_scene, load_tasks
 from aara.world.abstract import GRASP_CLOSURE, AbstractTabletop
@@ -555,6 +554,8 @@ def check_tasks(
     """
     if not tables:
         raise ValueError("tables: no task given")
+    from aara.survey.visibility import default_alpha  # reads the shipped tasks: not at import
+
     alpha = default_alpha() if alpha is None else float(alpha)
     if not alpha >= 0:
         raise ValueError(f"alpha: must be >= 0, got {alpha!r}")
