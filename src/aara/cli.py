@@ -11,6 +11,7 @@ Subcommands::
     aara pictures    the scene and eye-view images for the README
     aara postures    re-solve the arm's four postures by inverse kinematics and check them
     aara teach       teach the robot yourself, in the browser
+    aara yarp check  a real iCub (or iCub_SIM) over YARP: read everything, move nothing
 """
 
 from __future__ import annotations
@@ -53,13 +54,26 @@ examples:
   aara teach                       open the teaching page (http://127.0.0.1:8000)
   aara teach --port 0 --world abstract   any free port, the fast stand-in world
   aara situations                  what the robot's eye can tell apart
+  aara yarp check --robot icubSim  reach an iCub_SIM over YARP, read it, move nothing
+  aara teach --world yarp --robot icub   teach a real iCub yourself (you move the balls)
 """
+
+
+def _scripted_world(text: str) -> str:
+    """``--world`` of demo, run and compare: a world the scripted tutor can teach in."""
+    if text == "yarp":
+        raise argparse.ArgumentTypeError(
+            "the scripted tutor cannot teach on the yarp world: a real table does not "
+            "report where the balls are; teach it yourself: aara teach --world yarp"
+        )
+    return text
 
 
 def _protocol_args(p: argparse.ArgumentParser) -> None:
     """The world and the protocol (``aara demo``, ``run`` and ``compare``)."""
     p.add_argument(
         "--world",
+        type=_scripted_world,
         choices=("mujoco", "abstract"),
         default="mujoco",
         help="mujoco: the simulated iCub (default); abstract: a symbolic stand-in "
@@ -517,21 +531,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_forward("aara.world.postures"))
     p = sub.add_parser("teach", help="teach the robot yourself, in the browser", add_help=False)
     p.set_defaults(func=_forward("aara.teach.server"))
+    p = sub.add_parser(
+        "yarp", help="a real iCub over YARP: aara yarp check (moves nothing)", add_help=False
+    )
+    p.set_defaults(func=_forward("aara.world.yarp.check", "yarp_main"))
     return ap
 
 
 #: Forwarded subcommands that report their own errors (the teaching server).
-_OWN_ERRORS = frozenset({"aara.teach.server"})
+_OWN_ERRORS = frozenset({"aara.teach.server", "aara.world.yarp.check"})
 
 
-def _forward(module: str):
-    """A subcommand whose options are parsed by ``module.main(argv)``; a file it cannot
-    write is a one-line error (exit status 2), except where ``module`` reports its own."""
+def _forward(module: str, entry: str = "main"):
+    """A subcommand whose options are parsed by ``module.main(argv)`` (or ``entry``); a
+    file it cannot write is a one-line error (exit status 2), except where ``module``
+    reports its own."""
 
     def run(args: argparse.Namespace) -> int:
         import importlib
 
-        main = importlib.import_module(module).main
+        main = getattr(importlib.import_module(module), entry)
         if module in _OWN_ERRORS:
             return int(main(args.rest) or 0)
         try:
@@ -548,7 +567,7 @@ def main(argv: list[str] | None = None) -> int:
     or a check that found problems, 130 interrupted."""
     argv = sys.argv[1:] if argv is None else argv
     ap = build_parser()
-    forwarded = {"situations", "pictures", "postures", "teach"}
+    forwarded = {"situations", "pictures", "postures", "teach", "yarp"}
     try:
         if argv and argv[0] in forwarded:
             args = ap.parse_args(argv[:1])

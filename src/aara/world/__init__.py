@@ -56,6 +56,7 @@ __all__ = [
     "DT",
     "HAND_STATES",
     "PLACES",
+    "REAL_WORLDS",
     "UNITS",
     "WHERE",
     "WORLDS",
@@ -73,14 +74,19 @@ __all__ = [
 
 #: The embedded worlds by name, for every command and page that offers a choice.
 WORLDS: tuple[str, ...] = ("mujoco", "abstract")
+#: The real robot over YARP (:mod:`aara.world.yarp`): only a person can teach it (its
+#: table does not report the balls), so it is not one of ``WORLDS``.
+REAL_WORLDS: tuple[str, ...] = ("yarp",)
 
 
 def make_world(name: str, **mujoco_options: object) -> Embodiment:
-    """An embedded world by name: ``"mujoco"`` (the simulated iCub; default) or
-    ``"abstract"`` (the fast symbolic stand-in of the same table).
+    """An embedded world by name: ``"mujoco"`` (the simulated iCub; default),
+    ``"abstract"`` (the fast symbolic stand-in of the same table) or ``"yarp"`` (the iCub
+    or iCub_SIM over YARP, :class:`~aara.world.yarp.embodiment.YarpTabletop`).
 
     ``mujoco_options`` go to :class:`~aara.world.mujoco.tabletop.MujocoTabletop` (e.g.
-    ``scene_size``).
+    ``scene_size``), or to :class:`~aara.world.yarp.embodiment.YarpTabletop` (``robot``,
+    ``config``, ``dry_run``, ``confirm``; ``scene_size`` is ignored there).
 
     Raises
     ------
@@ -95,7 +101,12 @@ def make_world(name: str, **mujoco_options: object) -> Embodiment:
         from aara.world.abstract import AbstractTabletop
 
         return AbstractTabletop()
-    raise ValueError(f"unknown world {name!r}; expected one of {WORLDS}")
+    if name == "yarp":  # imports yarp only now
+        from aara.world.yarp.embodiment import YarpTabletop
+
+        options = {k: v for k, v in mujoco_options.items() if k != "scene_size"}
+        return YarpTabletop(**options)  # type: ignore[arg-type]
+    raise ValueError(f"unknown world {name!r}; expected one of {WORLDS + REAL_WORLDS}")
 
 
 def __getattr__(name: str):

@@ -45,6 +45,10 @@ PLACES: tuple[str, ...] = ("POS1", "POS2", "POS3", "POS4", "POS5", "POS6")
 #: is not held; ``"out"`` a ball taken off the table by the tutor; ``"elsewhere"`` a
 #: ball at rest somewhere that is none of the named places (dropped on the table).
 WHERE: tuple[str, ...] = (*PLACES, "held", "rolling", "out", "elsewhere")
+#: Where a ball is when the world cannot tell: a real table reports no ball positions
+#: (:mod:`aara.world.yarp`; its balls have this ``where`` and NaN position and speed).
+#: Not one of ``WHERE``: the scripted tutor, which reads the balls, cannot teach there.
+UNKNOWN = "unknown"
 
 Where = str
 BallName = Literal["green", "blue"]
