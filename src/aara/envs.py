@@ -78,7 +78,8 @@ class ICubTabletopEnv(gym.Env):
             world = MujocoTabletop()
         self.world = world
         self.perception = Perception() if perception is None else perception
-        h, w = world.layout.eye_size
+        # a real camera's size (aara.world.yarp), else the simulated eye's
+        h, w = getattr(world, "eye_size", None) or world.layout.eye_size
         self.observation_space = spaces.Dict(
             {
                 "image": spaces.Box(0, 255, (h, w, 3), np.uint8),

@@ -53,7 +53,7 @@ from aara.teach.commands import MAX_MESSAGE_BYTES, MAX_SPEED, MIN_SPEED, Message
 from aara.teach.runner import SessionRunner, _error_reply
 from aara.teach.session import TeachSession
 from aara.tutor.situations import ENVIRONMENTS
-from aara.world import WORLDS
+from aara.world import REAL_WORLDS, WORLDS
 
 STATIC = Path(__file__).parent / "static"
 #: Seconds a websocket viewer waits between looks for a new frame.
@@ -595,9 +595,32 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
     ap.add_argument(
         "--world",
-        choices=WORLDS,
+        choices=WORLDS + REAL_WORLDS,
         default="mujoco",
-        help="mujoco: the simulated iCub (default); abstract: the fast symbolic stand-in",
+        help="mujoco: the simulated iCub (default); abstract: the fast symbolic stand-in; "
+        "yarp: a real iCub (or iCub_SIM) over YARP, where you move the balls by hand "
+        "(the page says which) and the autopilot cannot teach",
+    )
+    yarp = ap.add_argument_group("--world yarp")
+    yarp.add_argument(
+        "--robot", default="icub", help="the robot's port prefix: icub (default) or icubSim"
+    )
+    yarp.add_argument(
+        "--yarp-config",
+        metavar="FILE",
+        help="the robot's configuration file (ports, postures, hand states, speeds, "
+        "hues; default: the package's icub.toml); checked against the board's limits "
+        "before anything moves",
+    )
+    yarp.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="only read the robot (encoders, camera): no command is sent, nothing moves",
+    )
+    yarp.add_argument(
+        "--yes",
+        action="store_true",
+        help="do not ask before the first motion (the space around the robot is clear)",
     )
     ap.add_argument(
         "--env", choices=ENVIRONMENTS, default="E1", help="environment at the start (E1)"
@@ -664,6 +687,13 @@ def main(argv: list[str] | None = None) -> int:
         if not Path(args.models).expanduser().is_dir():
             print(f"error: --models: {args.models} is not a folder", file=sys.stderr)
             return 2
+    if args.world == "yarp" and args.autopilot:
+        print(
+            "error: --autopilot: the scripted tutor cannot teach on the yarp world (a real "
+            "table does not report where the balls are); teach by hand",
+            file=sys.stderr,
+        )
+        return 2
     if args.load:
         why = _check_model_file(args.load, args.learner)
         if why:
@@ -675,10 +705,24 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: cannot serve on {args.host}:{args.port}: {_one_line(exc)}", file=sys.stderr)
         return 2
 
+    world: Any = args.world
+    if args.world == "yarp":
+
+        def world() -> Any:
+            from aara.world import make_world
+
+            return make_world(
+                "yarp",
+                robot=args.robot,
+                config=args.yarp_config,
+                dry_run=args.dry_run,
+                confirm=(lambda question: True) if args.yes else None,
+            )
+
     def factory() -> TeachSession:
         session = TeachSession(
             args.out,
-            world=args.world,
+            world=world,
             model=args.load,
             learner=args.learner,
             seed=args.seed,
@@ -696,8 +740,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"Starting the {args.world} world ...", flush=True)
     try:
         runner.start()
-    except (OSError, ValueError) as exc:  # a run folder that exists, a bad model file
-        sock.close()
+    except (OSError, ValueError, RuntimeError) as exc:  # a run folder that exists, a bad
+        sock.close()  # model file, a robot that cannot be reached (YarpError, YarpWorldError)
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         return 2
     host, port = sock.getsockname()[:2]

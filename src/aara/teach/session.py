@@ -69,7 +69,18 @@ from aara.tutor.base import NP_MAGNITUDE
 from aara.tutor.scripted import ScriptedTutor, TutorTiming
 from aara.tutor.situations import ENVIRONMENTS, start_layout
 from aara.world import make_world
-from aara.world.base import BALLS, UNITS, Embodiment, SceneState, TutorAction
+from aara.world.base import BALLS, UNITS, UNKNOWN, Embodiment, SceneState, TutorAction
+
+#: Why the autopilot cannot teach on a world whose balls are unknown (a real table).
+NO_AUTOPILOT = (
+    "the autopilot (the scripted tutor) needs to know where the balls are, which this "
+    "world cannot tell (a real table): teach by hand"
+)
+
+
+def balls_known(scene: SceneState) -> bool:
+    """The world reports where the balls are (not so on a real table: UNKNOWN)."""
+    return all(b.where != UNKNOWN for b in scene.balls.values())
 
 
 # --------------------------------------------------------------------------- the session
@@ -184,6 +195,12 @@ class TeachSession:
         self.world: Embodiment = (
             make_world(world, scene_size=(360, 480)) if isinstance(world, str) else world()
         )
+        make_perception = getattr(self.world, "make_perception", None)
+        if callable(make_perception):  # a real robot's own hues and closure bands
+            self.perception = make_perception()
+        if autopilot and not balls_known(self.world.scene()):
+            self.world.close()
+            raise ValueError(NO_AUTOPILOT)
         world_name = world if isinstance(world, str) else self.world.info.name
         self.folder = Path(out) if out is not None else default_run_folder()
         self.models = ModelsFolder(self.folder / "models" if models is None else models)
@@ -430,6 +447,8 @@ class TeachSession:
 
     def _cmd_autopilot(self, on: bool, env: str | None = None) -> dict[str, Any]:
         env = env or self.env
+        if on and not balls_known(self._scene):
+            raise CommandError(NO_AUTOPILOT)
         if on != self.autopilot or env != self.env:
             self._new_visit(env, on)
         return {"autopilot": on, "env": env}

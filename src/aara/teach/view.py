@@ -4,6 +4,7 @@ the eye and scene images as JPEG. It reads the session; it changes nothing."""
 from __future__ import annotations
 
 import io
+import math
 from dataclasses import asdict
 from typing import TYPE_CHECKING, Any
 
@@ -70,7 +71,8 @@ def page_state(self: TeachSession) -> dict[str, Any]:
             "balls": {
                 b: {
                     "where": s.where,
-                    "position": [round(x, 4) for x in s.position],
+                    # None: the world cannot tell (a real table, aara.world.base.UNKNOWN)
+                    "position": [round(x, 4) if math.isfinite(x) else None for x in s.position],
                 }
                 for b, s in scene.balls.items()
             },
@@ -88,6 +90,8 @@ def page_state(self: TeachSession) -> dict[str, Any]:
         "world": self.world.info.name,
         "saved": self.saved[-5:],
         "error": self.error,
+        # a real table (aara.world.yarp): the ball actions the person is asked to make
+        **({"by_hand": list(self.world.by_hand)} if hasattr(self.world, "by_hand") else {}),
     }
 
 

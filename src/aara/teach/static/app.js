@@ -110,7 +110,9 @@ function updateHeader(s) {
   const b = s.scene.balls;
   $("ball-where").textContent = "green: " + b.green.where + " · blue: " + b.blue.where +
     " · arm " + s.scene.arm.target + (s.scene.arm.settled ? "" : " (moving)") +
-    " · hand " + s.scene.hand.state + (s.scene.hand.holding ? " holding " + s.scene.hand.holding : "");
+    " · hand " + s.scene.hand.state + (s.scene.hand.holding ? " holding " + s.scene.hand.holding : "") +
+    (s.by_hand ? " · the robot cannot see where the balls are; by hand, please: " +
+      (s.by_hand.slice(-3).join("; ") || "nothing yet") : "");
 }
 
 // ------------------------------------------------------------------ the eye

@@ -141,8 +141,8 @@ class YarpTabletop(Embodiment):
                     f"{cfg.source} does not fit the board at {board_port}: " + "; ".join(problems)
                 )
             if camera is None:
-                from aara.world.yarp.camera import Camera
                 from aara.world.yarp.board import local_name
+                from aara.world.yarp.camera import Camera
 
                 camera = Camera(
                     camera_port, local_name(cfg.local, "cam/right:i"), (cfg.height, cfg.width)
@@ -285,6 +285,11 @@ class YarpTabletop(Embodiment):
     def make_perception(self):
         """Perception with the configuration's hues and closure bands."""
         return self.config.make_perception()
+
+    @property
+    def eye_size(self) -> tuple[int, int]:
+        """The camera's image size, (height, width) (for the Gymnasium env)."""
+        return (self.config.height, self.config.width)
 
     @property
     def rate(self) -> float | None:
@@ -430,9 +435,10 @@ class YarpTabletop(Embodiment):
             still = np.abs(self._q[axes] - old[axes]) < cfg.tolerance
             stuck = [a for a, o, s in zip(axes, off, still, strict=True) if o and s]
             if stuck:
+                goal = float(target[axes.index(stuck[0])])
                 self._fail(
                     f"stalled joint: axis {stuck[0]} has not moved for {cfg.stall_time:g} s, "
-                    f"{self._q[stuck[0]]:.1f} deg, short of its target {float(target[axes.index(stuck[0])]):.1f} "
+                    f"{self._q[stuck[0]]:.1f} deg, short of its target {goal:.1f} "
                     f"({unit} to {self.arm_target if unit == 'arm' else self.hand_target})"
                 )
 
