@@ -154,6 +154,8 @@ class YarpTabletop(Embodiment):
             self.close()
             raise
         self._frame_at = time.monotonic()
+        #: Frames received so far.
+        self.frames = 1
         self.info = WorldInfo(
             name="yarp-icub",
             versions={"yarp": _yarp_version()},
@@ -398,6 +400,7 @@ class YarpTabletop(Embodiment):
             self._fail(str(exc))
         if frame is not None:
             self._frame, self._frame_at = frame, now
+            self.frames += 1
         elif now - self._frame_at > self.config.frame_timeout:
             self._fail(
                 f"missing frame: none from the camera for {now - self._frame_at:.1f} s "
