@@ -29,7 +29,7 @@ from aara.world.yarp.config import (
     check_against_board,
     load_config,
 )
-from tests.yarp_fixtures import FAKE_VELOCITY_MAX, LIMITS_MAX, LIMITS_MIN, YarpNetwork, yarp_missing
+from yarp_fixtures import FAKE_VELOCITY_MAX, LIMITS_MAX, LIMITS_MIN, YarpNetwork, yarp_missing
 
 WHY_NO_YARP = yarp_missing()
 needs_yarp = pytest.mark.skipif(WHY_NO_YARP is not None, reason=WHY_NO_YARP or "")
@@ -447,10 +447,10 @@ def test_connects_and_each_state_reaches_the_fake_encoders(net: YarpNetwork) -> 
 
 def _advance_until(world, ok, timeout: float = 10.0):
     end = time.monotonic() + timeout
-    obs = world.advance()
+    world.advance()
     while not ok():
         assert time.monotonic() < end, "timed out"
-        obs = world.advance()
+        world.advance()
     return world.advance()
 
 

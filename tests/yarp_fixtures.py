@@ -193,9 +193,7 @@ class YarpNetwork:
 
     # ------------------------------------------------------------------ helpers
     def _spawn(self, name: str, cmd: list[str]) -> subprocess.Popen:
-        log = open(  # noqa: SIM115 - the process owns it
-            self.root / f"{name.replace('/', '_').replace(' ', '_')}.log", "w"
-        )
+        log = open(self.root / f"{name.replace('/', '_').replace(' ', '_')}.log", "w")
         proc = subprocess.Popen(
             cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
         )
