@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from aara.teach.session import perception_from
 from aara.world.base import ARM_POSTURES, DT, UNKNOWN
 from aara.world.yarp.config import (
     DEFAULT_CONFIG,
@@ -68,7 +69,7 @@ def test_default_config_reads_and_fits_the_icub_limits() -> None:
     assert check_against_board(cfg, 16, _limits()) == []
     # the hand's closure is read where open and closed differ (not the adduction axis 7)
     assert cfg.closure_axes() == tuple(range(1, 9))
-    p = cfg.make_perception()
+    p = perception_from(cfg.perception_settings())
     assert (p.green.lo, p.blue.hi, p.closed_min) == (85.0, 265.0, 0.9)
 
 
@@ -85,7 +86,7 @@ def test_default_config_reads_and_fits_the_icub_limits() -> None:
         ("count = 16", "count = 12", "each 0..11"),
         ('board = "/{robot}/right_arm"', 'board = "right arm"', "must be a YARP port name"),
         ("closed_min = 0.9", "closed_min = 0.9\nspeed = 2", "unknown entries ['speed']"),
-        ("lo = 85.0, hi = 165.0", "lo = 85.0, hi = 265.0", "not inside one 120° sector"),
+        ("lo = 85.0, hi = 165.0", "lo = 85.0, hi = 265.0", "must span 0..120 degrees"),
         (
             "closed = [10.0, 80.0, 30.0, 60.0, 60.0, 90.0, 60.0, 90.0, 150.0]",
             "closed = [10.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
@@ -292,7 +293,7 @@ def test_a_hand_closing_on_an_object_is_a_grasp_not_a_stall() -> None:
     board = ScriptedBoard(block=half)
     with _world(board, config=cfg) as world:
         world.reset()
-        perception = world.make_perception()
+        perception = perception_from(world.perception_settings())
         world.act({"hand": "closed"})
         for _ in range(40):
             obs = world.advance()
@@ -462,7 +463,7 @@ def test_a_frame_arrives_and_perception_reads_390_elements(net: YarpNetwork) -> 
         first = world.observe().image
         assert first.shape == (240, 320, 3) and first.dtype == np.uint8
         world.advance()
-        p = world.make_perception()(world.advance())
+        p = perception_from(world.perception_settings())(world.advance())
         assert p.shape == (390,) and np.all((p >= 0) & (p <= 1))
         assert world.frames >= 3  # the first, then one at each step
 

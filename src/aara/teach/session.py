@@ -53,7 +53,7 @@ from aara.experiment.records import RunWriter
 from aara.learners.base import Learner, give_context
 from aara.learners.registry import NAMES, load_learner, make_learner
 from aara.model import AARA, Params
-from aara.perception import Perception
+from aara.perception import Hue, Perception
 from aara.teach import view
 from aara.teach.commands import (
     HISTORY,
@@ -76,6 +76,25 @@ NO_AUTOPILOT = (
     "the autopilot (the scripted tutor) needs to know where the balls are, which this "
     "world cannot tell (a real table): teach by hand"
 )
+
+
+def perception_from(settings: Mapping[str, Any]) -> Perception:
+    """A :class:`Perception` from a world's settings (hues as dicts of :class:`Hue`'s
+    fields), e.g. :meth:`aara.world.yarp.embodiment.YarpTabletop.perception_settings`.
+
+    Raises
+    ------
+    ValueError
+        A hue range outside one sector, or an unknown setting.
+    """
+    kw = dict(settings)
+    for colour in ("green", "blue"):
+        if isinstance(kw.get(colour), Mapping):
+            kw[colour] = Hue(**kw[colour])
+    try:
+        return Perception(**kw)
+    except TypeError as exc:
+        raise ValueError(f"perception settings {sorted(kw)}: {exc}") from None
 
 
 def balls_known(scene: SceneState) -> bool:
@@ -195,9 +214,13 @@ class TeachSession:
         self.world: Embodiment = (
             make_world(world, scene_size=(360, 480)) if isinstance(world, str) else world()
         )
-        make_perception = getattr(self.world, "make_perception", None)
-        if callable(make_perception):  # a real robot's own hues and closure bands
-            self.perception = make_perception()
+        settings = getattr(self.world, "perception_settings", None)
+        if callable(settings):  # a real robot's own hues and closure bands
+            try:
+                self.perception = perception_from(settings())
+            except BaseException:
+                self.world.close()
+                raise
         if autopilot and not balls_known(self.world.scene()):
             self.world.close()
             raise ValueError(NO_AUTOPILOT)

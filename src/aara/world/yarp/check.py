@@ -89,12 +89,6 @@ def check(robot: str, config: str | None = None, out=None) -> int:
         f"(mean RGB {mean[0]:g}, {mean[1]:g}, {mean[2]:g})",
         file=out,
     )
-    perception = cfg.make_perception()
-    p = perception.from_arrays(frame)
-    print(
-        f"perception: {p.size} elements, {int(np.count_nonzero(p[6:] > 0))} visual ones above 0",
-        file=out,
-    )
     problems = check_against_board(cfg, board.axes, limits)
     if problems:
         print(f"the configuration does not fit this board ({len(problems)}):", file=out)

@@ -111,15 +111,10 @@ class YarpConfig:
         o, c = self.hand["open"], self.hand["closed"]
         return tuple(i for i in range(len(o)) if abs(c[i] - o[i]) > self.tolerance)
 
-    def make_perception(self):
-        """An :class:`aara.perception.Perception` with this file's settings."""
-        from aara.perception import Hue, Perception
-
-        kw = dict(self.perception)
-        for colour in ("green", "blue"):
-            if colour in kw:
-                kw[colour] = Hue(**kw[colour])
-        return Perception(**kw)
+    def perception_settings(self) -> dict[str, Any]:
+        """Keyword arguments of :class:`aara.perception.Perception` (the hues as dicts of
+        :class:`aara.perception.Hue`'s fields; the world does not import perception)."""
+        return {k: dict(v) if isinstance(v, Mapping) else v for k, v in self.perception.items()}
 
 
 def _where(path: str, key: str) -> str:
@@ -215,9 +210,17 @@ def parse_config(data: Mapping[str, Any], source: str = "<config>") -> YarpConfi
                     f"{_where(p, 'perception.' + k)} must be a table of lo, hi "
                     "(degrees) and optionally s_min, v_min"
                 )
-            perc[k] = {
+            hue = {
                 hk: _number(p, f"perception.{k}.{hk}", hv, positive=False) for hk, hv in v.items()
             }
+            if not 0 <= hue["hi"] - hue["lo"] <= 120:
+                raise ConfigError(
+                    f"{_where(p, 'perception.' + k)}: lo..hi must span 0..120 degrees of hue "
+                    f"(inside one sector), not {hue['lo']:g}..{hue['hi']:g}"
+                )
+            if not all(0 <= hue.get(m, 0) <= 1 for m in ("s_min", "v_min")):
+                raise ConfigError(f"{_where(p, 'perception.' + k)}: s_min, v_min must be 0..1")
+            perc[k] = hue
         else:
             perc[k] = _number(p, f"perception.{k}", v)
     cfg = YarpConfig(
@@ -242,10 +245,6 @@ def parse_config(data: Mapping[str, Any], source: str = "<config>") -> YarpConfi
     )
     if not cfg.closure_axes():
         raise ConfigError(f"{p}: [hand] open and closed are the same on every axis")
-    try:
-        cfg.make_perception()
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{p}: [perception]: {exc}") from None
     return cfg
 
 

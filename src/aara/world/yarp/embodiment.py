@@ -284,9 +284,10 @@ class YarpTabletop(Embodiment):
         """The right eye's newest frame (this world has no other view)."""
         return self._frame.copy()
 
-    def make_perception(self):
-        """Perception with the configuration's hues and closure bands."""
-        return self.config.make_perception()
+    def perception_settings(self) -> dict[str, Any]:
+        """The configuration's hues and closure bands, as keyword arguments of
+        :class:`aara.perception.Perception` (hues as dicts)."""
+        return self.config.perception_settings()
 
     @property
     def eye_size(self) -> tuple[int, int]:
