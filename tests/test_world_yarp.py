@@ -571,3 +571,147 @@ def test_a_device_killed_mid_run_stops_the_robot_and_keeps_the_record(
         net.stop(f"camera /{robot}/cam/right")
     rec = load_run(tmp_path / "run")
     assert rec.problems == [] and len(rec.steps) >= 12
+
+
+def _teach(tmp_path: Path, *extra: str):
+    from aara.teach.screenshot import TeachServer
+
+    return TeachServer(
+        tmp_path / "run", world="yarp", extra=["--robot", "icubSim", *extra], startup_timeout=120
+    )
+
+
+def _posture_of(q: np.ndarray) -> str | None:
+    cfg = load_config()
+    for name, target in cfg.postures.items():
+        if np.allclose(q[:7], target, atol=1e-6):
+            return name
+    return None
+
+
+@needs_yarp
+def test_teach_serves_the_page_and_a_bad_press_moves_the_board(
+    net: YarpNetwork, tmp_path: Path
+) -> None:
+    import httpx
+
+    watch = _client()
+    try:
+        with _teach(tmp_path, "--yes") as server:
+            page = httpx.get(server.url, timeout=10)
+            assert page.status_code == 200 and "aara teach" in page.text
+            state = httpx.get(server.url + "api/state", timeout=10).json()
+            assert state["world"] == "yarp-icub"
+            assert state["by_hand"] == [
+                "put the green ball at POS1",
+                "take the blue ball off the table",
+            ]
+            assert state["scene"]["balls"]["green"] == {"where": UNKNOWN, "position": [None] * 3}
+            assert _posture_of(watch.encoders()) == "POS5"
+            refused = httpx.post(
+                server.url + "api/command", json={"cmd": "autopilot", "on": True}, timeout=10
+            )
+            assert refused.status_code == 400 and "a real table" in refused.json()["error"]
+            moved = None
+            for _ in range(20):
+                r = httpx.post(
+                    server.url + "api/command",
+                    json={"cmd": "np", "unit": "arm", "n": -0.5},
+                    timeout=10,
+                )
+                assert r.status_code == 200, r.text
+                time.sleep(1.0)
+                moved = _posture_of(watch.encoders())
+                if moved not in (None, "POS5"):
+                    break
+            assert moved in ("POS1", "POS2", "POS6"), "the arm never left POS5"
+            state = httpx.get(server.url + "api/state", timeout=10).json()
+            assert state["units"]["arm"]["target"] == moved or state["t"] > 0
+            r = httpx.post(
+                server.url + "api/command",
+                json={"cmd": "put", "ball": "green", "where": "POS3"},
+                timeout=10,
+            )
+            assert r.status_code == 200
+            state = httpx.get(server.url + "api/state", timeout=10).json()
+            assert state["by_hand"][-1] == "the person put the green ball at POS3"
+            rate = state["rate"]
+        q = watch.encoders()  # Ctrl-C (the server's stop) left the board still
+        time.sleep(0.3)
+        assert np.array_equal(watch.encoders(), q)
+    finally:
+        watch.close()
+    assert server.returncode == 0, "\n".join(server.output)
+    assert 5.0 <= rate <= 10.5, rate  # the page's rate: about 1/DT against the fake devices
+
+
+@needs_yarp
+def test_teach_refuses_the_autopilot_and_a_dry_run_moves_nothing(
+    net: YarpNetwork, tmp_path: Path
+) -> None:
+    r = _aara(["teach", "--world", "yarp", "--robot", "icubSim", "--autopilot"], net)
+    assert r.returncode == 2 and "the scripted tutor cannot teach on the yarp world" in r.stderr
+    import httpx
+
+    watch = _client()
+    try:
+        before = watch.encoders()
+        with _teach(tmp_path, "--dry-run") as server:
+            for _ in range(6):
+                httpx.post(
+                    server.url + "api/command",
+                    json={"cmd": "np", "unit": "arm", "n": -0.5},
+                    timeout=10,
+                )
+                time.sleep(0.5)
+            state = httpx.get(server.url + "api/state", timeout=10).json()
+            assert state["t"] > 5 and state["error"] is None
+        assert np.array_equal(watch.encoders(), before)
+    finally:
+        watch.close()
+
+
+@pytest.mark.browser
+@needs_yarp
+def test_teach_in_chromium_bad_for_the_arm_changes_the_commanded_joints(
+    net: YarpNetwork, tmp_path: Path
+) -> None:
+    from aara.teach.screenshot import CHROMIUM, open_browser, wait_for
+
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"needs Debian's chromium at {CHROMIUM}")
+    pytest.importorskip("playwright.sync_api", reason="needs Playwright for Python")
+    watch = _client()
+    try:
+        with _teach(tmp_path, "--yes") as server, open_browser() as browser:
+            page = browser.new_page()
+            errors: list[str] = []
+            page.on("pageerror", lambda exc: errors.append(str(exc)))
+            page.goto(server.url)
+            page.wait_for_selector("#conn.on", timeout=30_000)
+            page.wait_for_selector("#arm-state")
+            assert "by hand, please: put the green ball at POS1" in page.text_content("#ball-where")
+            start = _posture_of(watch.encoders())
+            before = page.text_content("#arm-state")
+            moved = None
+            for _ in range(20):
+                page.click("#btn-arm-bad")
+                try:
+                    moved = wait_for(
+                        lambda: (
+                            _posture_of(watch.encoders()) not in (None, start)
+                            and _posture_of(watch.encoders())
+                        ),
+                        3,
+                        "the board's arm to move",
+                    )
+                    break
+                except TimeoutError:
+                    continue
+            assert moved and moved != start, "the board's commanded joints never changed"
+            wait_for(lambda: page.text_content("#arm-state") == moved, 10, "the page's arm")
+            assert page.text_content("#arm-state") != before
+            assert not errors, errors
+    finally:
+        watch.close()
+    assert server.returncode == 0, "\n".join(server.output)
