@@ -9,6 +9,7 @@ robotology-superbuild, conda-forge) is used.
 
 from __future__ import annotations
 
+import itertools
 import os
 from types import ModuleType
 
@@ -54,9 +55,13 @@ def yarp_module() -> ModuleType:
     return _YARP
 
 
+_opened = itertools.count(1)
+
+
 def local_name(prefix: str, what: str) -> str:
-    """This process's own port name: ``prefix/<pid>/what``."""
-    return f"{prefix.rstrip('/')}/{os.getpid()}/{what.lstrip('/')}"
+    """A new port name of this process: ``prefix/<pid>-<n>/what`` (two clients in one
+    process never share one)."""
+    return f"{prefix.rstrip('/')}/{os.getpid()}-{next(_opened)}/{what.lstrip('/')}"
 
 
 class Board:
@@ -80,7 +85,7 @@ class Board:
     def __init__(self, remote: str, local: str, timeout: float = 0.5) -> None:
         yarp = yarp_module()
         self.remote = remote
-        if yarp.Network.queryName(f"{remote}/rpc:i").isValid() is False:
+        if not yarp.Network.queryName(f"{remote}/rpc:i").isValid():
             raise YarpError(f"no control board at {remote} (no port {remote}/rpc:i)")
         prop = yarp.Property()
         prop.put("device", "remote_controlboard")

@@ -66,8 +66,11 @@ class Camera:
                 f"the configuration says {w}x{h} ([camera] width, height)"
             )
         self._img.copy(img)
-        env = self._yarp.Stamp()
-        self.stamp = env.getTime() if self._port.getEnvelope(env) else None
+        try:
+            env = self._yarp.Stamp()
+            self.stamp = env.getTime() if self._port.getEnvelope(env) else None
+        except (TypeError, AttributeError):  # bindings without envelopes: no stamp
+            self.stamp = None
         self.arrived = time.monotonic()
         return self._buf.copy()
 
