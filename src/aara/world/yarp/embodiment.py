@@ -258,10 +258,9 @@ class YarpTabletop(Embodiment):
         arm_q = self._q[self._arm_idx]
         nearest = min(ARM_POSTURES, key=lambda k: float(np.max(np.abs(arm_q - self._postures[k]))))
         moving = bool(np.any(np.abs(self._closure_v) >= self.config.perception.get("still", 0.05)))
-        if moving:
-            hand_state = "moving"
-        else:
-            hand_state = "closed" if float(np.mean(self._closure)) >= 0.5 else "open"
+        # still, the hand is where its motion ended: open, or closed (on nothing or on
+        # an object: the fingers stopped where they met it)
+        hand_state = "moving" if moving else self.hand_target
         return SceneState(
             time=self.t * DT,
             balls=balls,
