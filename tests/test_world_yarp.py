@@ -626,7 +626,8 @@ def test_teach_serves_the_page_and_a_bad_press_moves_the_board(
                     break
             assert moved in ("POS1", "POS2", "POS6"), "the arm never left POS5"
             state = httpx.get(server.url + "api/state", timeout=10).json()
-            assert state["units"]["arm"]["target"] == moved or state["t"] > 0
+            # what the page shows is what the board was commanded
+            assert state["scene"]["arm"]["target"] == _posture_of(watch.encoders())
             r = httpx.post(
                 server.url + "api/command",
                 json={"cmd": "put", "ball": "green", "where": "POS3"},
