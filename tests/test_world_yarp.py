@@ -607,7 +607,10 @@ def test_teach_serves_the_page_and_a_bad_press_moves_the_board(
                 "take the blue ball off the table",
             ]
             assert state["scene"]["balls"]["green"] == {"where": UNKNOWN, "position": [None] * 3}
-            assert _posture_of(watch.encoders()) == "POS5"
+            # reset brought the arm to POS5, then the model's first reaction (its own
+            # start state) was commanded: the board is at the posture the page shows
+            start = state["scene"]["arm"]["target"]
+            assert _posture_of(watch.encoders()) == start
             refused = httpx.post(
                 server.url + "api/command", json={"cmd": "autopilot", "on": True}, timeout=10
             )
@@ -616,15 +619,15 @@ def test_teach_serves_the_page_and_a_bad_press_moves_the_board(
             for _ in range(20):
                 r = httpx.post(
                     server.url + "api/command",
-                    json={"cmd": "np", "unit": "arm", "n": -0.5},
+                    json={"cmd": "np", "unit": "arm", "value": "bad"},
                     timeout=10,
                 )
                 assert r.status_code == 200, r.text
                 time.sleep(1.0)
                 moved = _posture_of(watch.encoders())
-                if moved not in (None, "POS5"):
+                if moved not in (None, start):
                     break
-            assert moved in ("POS1", "POS2", "POS6"), "the arm never left POS5"
+            assert moved in ARM_POSTURES and moved != start, f"the arm never left {start}"
             state = httpx.get(server.url + "api/state", timeout=10).json()
             # what the page shows is what the board was commanded
             assert state["scene"]["arm"]["target"] == _posture_of(watch.encoders())
@@ -661,7 +664,7 @@ def test_teach_refuses_the_autopilot_and_a_dry_run_moves_nothing(
             for _ in range(6):
                 httpx.post(
                     server.url + "api/command",
-                    json={"cmd": "np", "unit": "arm", "n": -0.5},
+                    json={"cmd": "np", "unit": "arm", "value": "bad"},
                     timeout=10,
                 )
                 time.sleep(0.5)

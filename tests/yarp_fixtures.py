@@ -156,6 +156,8 @@ class YarpNetwork:
                 str(width),
                 "--height",
                 str(height),
+                "--fakeFrameGrabber_rpc_port",  # its own rpc port has a fixed name otherwise
+                f"{name}/fake/rpc",
             ],
         )
         self.wait_ports(name)

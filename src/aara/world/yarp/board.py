@@ -9,8 +9,13 @@ robotology-superbuild, conda-forge) is used.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
+import signal
+import threading
+import time
+from collections.abc import Iterator
 from types import ModuleType
 
 import numpy as np
@@ -58,6 +63,24 @@ def yarp_module() -> ModuleType:
 _opened = itertools.count(1)
 
 
+@contextlib.contextmanager
+def keep_sigchld() -> Iterator[None]:
+    """Keep this process's SIGCHLD disposition across a YARP call that replaces it.
+
+    Opening a ``remote_controlboard`` installs YARP's own SIGCHLD handler, which reaps
+    every child of the process: ``subprocess`` then reads exit status 0 for children that
+    failed. The disposition is put back afterwards (in the main thread only: Python sets
+    signal handlers there alone).
+    """
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.getsignal(signal.SIGCHLD) if main else None
+    try:
+        yield
+    finally:
+        if main and old is not None:
+            signal.signal(signal.SIGCHLD, old)
+
+
 def local_name(prefix: str, what: str) -> str:
     """A new port name of this process: ``prefix/<pid>-<n>/what`` (two clients in one
     process never share one)."""
@@ -93,7 +116,9 @@ class Board:
         prop.put("local", local)
         prop.put("timeout", float(timeout))
         self._driver = yarp.PolyDriver()
-        if not self._driver.open(prop) or not self._driver.isValid():
+        with keep_sigchld():
+            opened = self._driver.open(prop)
+        if not opened or not self._driver.isValid():
             raise YarpError(f"cannot open the control board at {remote}")
         d = self._driver
         self._pos = d.viewIPositionControl()
@@ -110,6 +135,15 @@ class Board:
             self.close()
             raise YarpError(f"the board at {remote} reports no axes")
         self._yarp = yarp
+        # the encoders stream in: wait for the first reading (a board that never sends
+        # one is as good as absent)
+        end = time.monotonic() + max(2.0, 4 * timeout)
+        v = yarp.DVector(self.axes)
+        while not self._enc.getEncoders(v):
+            if time.monotonic() > end:
+                self.close()
+                raise YarpError(f"the control board at {remote} sends no encoder readings")
+            time.sleep(0.01)
 
     # ------------------------------------------------------------------ reading
     def encoders(self) -> np.ndarray:

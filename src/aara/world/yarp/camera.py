@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from aara.world.yarp.board import YarpError, yarp_module
+from aara.world.yarp.board import YarpError, keep_sigchld, yarp_module
 
 
 class Camera:
@@ -39,10 +39,13 @@ class Camera:
         self._yarp = yarp
         self._port = yarp.BufferedPortImageRgb()
         self._port.setStrict(False)
-        if not self._port.open(local):
+        with keep_sigchld():
+            opened = self._port.open(local)
+            connected = opened and yarp.Network.connect(remote, local, "tcp")
+        if not opened:
             raise YarpError(f"cannot open the port {local}")
         self.local = local
-        if not yarp.Network.connect(remote, local, "tcp"):
+        if not connected:
             self.close()
             raise YarpError(f"cannot connect {remote} to {local}")
         h, w = size
