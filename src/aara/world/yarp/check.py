@@ -13,6 +13,7 @@ missing, no name server, no board or no camera at the ports, or a bad configurat
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -101,9 +102,12 @@ def check(robot: str, config: str | None = None, out=None) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``aara yarp check``; returns the exit status (see the module docstring)."""
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    # YARP's own log (on stdout) would interleave with the report; set YARP_QUIET=0 to
+    # see it
+    os.environ.setdefault("YARP_QUIET", "1")
     from aara.world.yarp.board import YarpError
 
-    args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
     try:
         return check(args.robot, args.config)
     except (YarpError, ConfigError, ValueError) as exc:
