@@ -14,6 +14,7 @@ stopped at the end, also on failure (:meth:`YarpNetwork.close`).
 from __future__ import annotations
 
 import os
+import random
 import shutil
 import socket
 import subprocess
@@ -44,6 +45,22 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def server_port() -> int:
+    """A free port for a name server, far from other tests' servers: a name server hands
+    its ports out upward from its own, so two networks (pytest-xdist workers) whose
+    servers sat on neighbouring ports would hand out the same ones."""
+    rng = random.Random(os.getpid() ^ time.monotonic_ns())
+    for _ in range(100):
+        port = rng.randrange(20_000, 60_000, 500)
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+        return port
+    return free_port()
 
 
 def board_ini(path: Path, name: str, joints: int = 16) -> Path:
@@ -83,7 +100,7 @@ class YarpNetwork:
         self._saved: dict[str, str | None] = {}
         conf = self.root / "conf"
         conf.mkdir(parents=True, exist_ok=True)
-        self.port = free_port()
+        self.port = server_port()
         self.env = dict(
             os.environ,
             HOME=str(self.root),
