@@ -53,7 +53,7 @@ from aara.experiment.records import RunWriter
 from aara.learners.base import Learner, give_context
 from aara.learners.registry import NAMES, load_learner, make_learner
 from aara.model import AARA, Params
-from aara.perception import Perception
+from aara.perception import Hue, Perception
 from aara.teach import view
 from aara.teach.commands import (
     HISTORY,
@@ -69,7 +69,37 @@ from aara.tutor.base import NP_MAGNITUDE
 from aara.tutor.scripted import ScriptedTutor, TutorTiming
 from aara.tutor.situations import ENVIRONMENTS, start_layout
 from aara.world import make_world
-from aara.world.base import BALLS, UNITS, Embodiment, SceneState, TutorAction
+from aara.world.base import BALLS, UNITS, UNKNOWN, Embodiment, SceneState, TutorAction
+
+#: Why the autopilot cannot teach on a world whose balls are unknown (a real table).
+NO_AUTOPILOT = (
+    "the autopilot (the scripted tutor) needs to know where the balls are, which this "
+    "world cannot tell (a real table): teach by hand"
+)
+
+
+def perception_from(settings: Mapping[str, Any]) -> Perception:
+    """A :class:`Perception` from a world's settings (hues as dicts of :class:`Hue`'s
+    fields), e.g. :meth:`aara.world.yarp.embodiment.YarpTabletop.perception_settings`.
+
+    Raises
+    ------
+    ValueError
+        A hue range outside one sector, or an unknown setting.
+    """
+    kw = dict(settings)
+    for colour in ("green", "blue"):
+        if isinstance(kw.get(colour), Mapping):
+            kw[colour] = Hue(**kw[colour])
+    try:
+        return Perception(**kw)
+    except TypeError as exc:
+        raise ValueError(f"perception settings {sorted(kw)}: {exc}") from None
+
+
+def balls_known(scene: SceneState) -> bool:
+    """The world reports where the balls are (not so on a real table: UNKNOWN)."""
+    return all(b.where != UNKNOWN for b in scene.balls.values())
 
 
 # --------------------------------------------------------------------------- the session
@@ -184,6 +214,16 @@ class TeachSession:
         self.world: Embodiment = (
             make_world(world, scene_size=(360, 480)) if isinstance(world, str) else world()
         )
+        settings = getattr(self.world, "perception_settings", None)
+        if callable(settings):  # a real robot's own hues and closure bands
+            try:
+                self.perception = perception_from(settings())
+            except BaseException:
+                self.world.close()
+                raise
+        if autopilot and not balls_known(self.world.scene()):
+            self.world.close()
+            raise ValueError(NO_AUTOPILOT)
         world_name = world if isinstance(world, str) else self.world.info.name
         self.folder = Path(out) if out is not None else default_run_folder()
         self.models = ModelsFolder(self.folder / "models" if models is None else models)
@@ -430,6 +470,8 @@ class TeachSession:
 
     def _cmd_autopilot(self, on: bool, env: str | None = None) -> dict[str, Any]:
         env = env or self.env
+        if on and not balls_known(self._scene):
+            raise CommandError(NO_AUTOPILOT)
         if on != self.autopilot or env != self.env:
             self._new_visit(env, on)
         return {"autopilot": on, "env": env}
