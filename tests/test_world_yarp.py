@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aara.teach.session import perception_from
+from aara.perception import perception_from
 from aara.world.base import ARM_POSTURES, DT, UNKNOWN
 from aara.world.yarp.config import (
     DEFAULT_CONFIG,
@@ -466,6 +466,40 @@ def test_a_frame_arrives_and_perception_reads_390_elements(net: YarpNetwork) -> 
         p = perception_from(world.perception_settings())(world.advance())
         assert p.shape == (390,) and np.all((p >= 0) & (p <= 1))
         assert world.frames >= 3  # the first, then one at each step
+
+
+@needs_yarp
+def test_the_gymnasium_env_runs_on_the_yarp_world(net: YarpNetwork) -> None:
+    """The env over a (simulated) iCub: the camera's size, the configuration's hues, and
+    each action a position command the fake board's encoders reach."""
+    from aara.envs import ICubTabletopEnv
+    from aara.world.yarp.embodiment import YarpTabletop
+
+    cfg = load_config()
+    watch = _client()
+    try:
+        world = YarpTabletop("icubSim", confirm=lambda q: True)
+        env = ICubTabletopEnv(world=world)
+        try:
+            assert env.observation_space["image"].shape == (240, 320, 3)
+            assert env.perception.green == perception_from(cfg.perception_settings()).green
+            obs, info = env.reset(seed=0)
+            assert env.observation_space.contains(obs)
+            arm = list(ARM_POSTURES).index("POS6")
+            end = time.monotonic() + 10.0
+            while not np.allclose(watch.encoders()[:7], cfg.postures["POS6"], atol=1e-6):
+                assert time.monotonic() < end, "the board never reached POS6"
+                obs, reward, terminated, truncated, info = env.step(np.array([arm, 0]))
+                assert (reward, terminated, truncated) == (0.0, False, False)
+            obs, _, _, _, info = env.step(np.array([arm, 0]))
+            assert env.observation_space.contains(obs) and obs["abstractions"].shape == (390,)
+            assert np.allclose(obs["joints"][:7], cfg.postures["POS6"], atol=cfg.tolerance)
+            assert info["arm"]["target"] == "POS6"
+        finally:
+            env.close()
+            world.close()
+    finally:
+        watch.close()
 
 
 @needs_yarp

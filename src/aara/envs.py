@@ -37,7 +37,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from aara.perception import N_ELEMENTS, Perception
+from aara.perception import N_ELEMENTS, Perception, perception_from
 from aara.world.base import BALLS, UNITS, SceneState
 
 ENV_ID = "aara/ICubTabletop-v0"
@@ -57,10 +57,12 @@ class ICubTabletopEnv(gym.Env):
     ----------
     render_mode : {"rgb_array", None}
         ``"rgb_array"``: :meth:`render` returns the scene view for people.
-    world : aara.world.mujoco_world.MujocoTabletop or None
-        The world to wrap (a new one if None).
+    world : aara.world.base.Embodiment or None
+        The world to wrap (a new simulated iCub if None), e.g. a real iCub's
+        (:class:`aara.world.yarp.embodiment.YarpTabletop`).
     perception : aara.perception.Perception or None
-        The perceptual system (the default one if None).
+        The perceptual system (None: the world's own settings if it has them, as a real
+        robot's configuration does, else the default one).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -77,7 +79,10 @@ class ICubTabletopEnv(gym.Env):
 
             world = MujocoTabletop()
         self.world = world
-        self.perception = Perception() if perception is None else perception
+        if perception is None:  # a real robot's world says how to see (aara.world.yarp)
+            settings = getattr(world, "perception_settings", None)
+            perception = perception_from(settings()) if settings else Perception()
+        self.perception = perception
         # a real camera's size (aara.world.yarp), else the simulated eye's
         h, w = getattr(world, "eye_size", None) or world.layout.eye_size
         self.observation_space = spaces.Dict(

@@ -24,7 +24,9 @@ changes is the model's parameter (``aara.model.Params``), not used here.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -301,3 +303,22 @@ def _check_image(image) -> np.ndarray:
             f"image {img.shape[:2]} is smaller than the {GRID_ROWS} x {GRID_COLS} grid"
         )
     return img
+
+
+def perception_from(settings: Mapping[str, Any]) -> Perception:
+    """A :class:`Perception` from a world's settings (hues as dicts of :class:`Hue`'s
+    fields), e.g. :meth:`aara.world.yarp.embodiment.YarpTabletop.perception_settings`.
+
+    Raises
+    ------
+    ValueError
+        A hue range outside one sector, or an unknown setting.
+    """
+    kw = dict(settings)
+    for colour in ("green", "blue"):
+        if isinstance(kw.get(colour), Mapping):
+            kw[colour] = Hue(**kw[colour])
+    try:
+        return Perception(**kw)
+    except TypeError as exc:
+        raise ValueError(f"perception settings {sorted(kw)}: {exc}") from None

@@ -53,7 +53,7 @@ from aara.experiment.records import RunWriter
 from aara.learners.base import Learner, give_context
 from aara.learners.registry import NAMES, load_learner, make_learner
 from aara.model import AARA, Params
-from aara.perception import Hue, Perception
+from aara.perception import Perception, perception_from
 from aara.teach import view
 from aara.teach.commands import (
     HISTORY,
@@ -76,25 +76,6 @@ NO_AUTOPILOT = (
     "the autopilot (the scripted tutor) needs to know where the balls are, which this "
     "world cannot tell (a real table): teach by hand"
 )
-
-
-def perception_from(settings: Mapping[str, Any]) -> Perception:
-    """A :class:`Perception` from a world's settings (hues as dicts of :class:`Hue`'s
-    fields), e.g. :meth:`aara.world.yarp.embodiment.YarpTabletop.perception_settings`.
-
-    Raises
-    ------
-    ValueError
-        A hue range outside one sector, or an unknown setting.
-    """
-    kw = dict(settings)
-    for colour in ("green", "blue"):
-        if isinstance(kw.get(colour), Mapping):
-            kw[colour] = Hue(**kw[colour])
-    try:
-        return Perception(**kw)
-    except TypeError as exc:
-        raise ValueError(f"perception settings {sorted(kw)}: {exc}") from None
 
 
 def balls_known(scene: SceneState) -> bool:
