@@ -45,11 +45,12 @@ from aara.learners.base import (
     check_n_abstractions,
     check_seed,
     check_units,
+    header_units_params,
     read_learner_file,
+    words32,
     write_learner_file,
 )
-from aara.learners.ultrastable import UltrastableLearner, UltrastableParams, _words
-from aara.model.batch import _validate_units
+from aara.learners.ultrastable import UltrastableLearner, UltrastableParams
 from aara.model.report import StepReport
 
 __all__ = ["AccumulatorLearner"]
@@ -132,7 +133,7 @@ class AccumulatorLearner(BaselineFacts):
         self._label = label
 
     def _new_mechanism(self, label: str) -> UltrastableLearner:
-        stream = (_TAG, *_words(self._seed, 2), *_label_words(label))
+        stream = (_TAG, *words32(self._seed, 2), *_label_words(label))
         return UltrastableLearner(self._P, self._units, self._params, self._seed, _stream=stream)
 
     @property
@@ -226,11 +227,8 @@ class AccumulatorLearner(BaselineFacts):
         found: dict[str, Any] = {}
 
         def layout(header: dict[str, Any]) -> dict[str, tuple[str, tuple[int, ...]]]:
-            units = found["units"] = _validate_units(header["units"])
-            try:
-                found["params"] = UltrastableParams.from_dict(header["params"])
-            except (TypeError, ValueError) as exc:
-                raise LearnerFileError(path, "params", str(exc)) from None
+            units, found["params"] = header_units_params(path, header, UltrastableParams)
+            found["units"] = units
             labels = header.get("labels")
             if (
                 not isinstance(labels, list)

@@ -483,6 +483,23 @@ def _check_common_header(path: Path, header: object, kind: str | None) -> None:
         raise bad("params", "must be a JSON object")
 
 
+def words32(x: int, n: int) -> list[int]:
+    """x as n little-endian 32-bit words (fixed width, so the learners' random streams,
+    keyed by such words, never collide)."""
+    return [(x >> (32 * i)) & 0xFFFFFFFF for i in range(n)]
+
+
+def header_units_params(path: Path, header: Mapping[str, Any], params_cls: Any) -> tuple[Any, Any]:
+    """A learner file's ``units`` and ``params`` (``params_cls.from_dict``), each refused
+    with a :class:`LearnerFileError` naming it."""
+    units = _validate_units(header["units"])
+    try:
+        params = params_cls.from_dict(header["params"])
+    except (TypeError, ValueError) as exc:
+        raise LearnerFileError(path, "params", str(exc)) from None
+    return units, params
+
+
 def header_int(path: Path, header: Mapping[str, Any], field: str, lo: int, hi: int) -> int:
     """An integer header field in [lo, hi], else a :class:`LearnerFileError` naming it."""
     v = header.get(field)

@@ -76,11 +76,12 @@ from aara.learners.base import (
     check_step_input,
     check_units,
     header_int,
+    header_units_params,
     read_learner_file,
     segments,
+    words32,
     write_learner_file,
 )
-from aara.model.batch import _validate_units
 from aara.model.report import StepReport
 
 __all__ = ["DT", "TamerLearner", "TamerParams"]
@@ -91,11 +92,6 @@ DELAYS: tuple[str, ...] = ("uniform", "gamma")
 MAX_WINDOW = 10_000
 TIE = 1e-9  # Ĥ values this close to the best count as tied (rounding of the steps)
 _TAG = 0x54414D45  # "TAME": this learner's random stream, apart from any other's
-
-
-def _words(x: int, n: int) -> list[int]:
-    """x as n little-endian 32-bit words (fixed width, so streams never collide)."""
-    return [(x >> (32 * i)) & 0xFFFFFFFF for i in range(n)]
 
 
 MAX_SECONDS = 3600.0
@@ -363,7 +359,7 @@ class TamerLearner(BaselineFacts):
     def _tie_break(self, i: int, n: int) -> int:
         """Which of n tied reactions unit i takes at this step: uniform, drawn from
         (seed, unit, t) alone, so that a saved and loaded learner draws the same."""
-        words = [_TAG, *_words(self._seed, 2), i, *_words(self._t, 2)]
+        words = [_TAG, *words32(self._seed, 2), i, *words32(self._t, 2)]
         return int(np.random.default_rng(np.random.SeedSequence(words)).integers(n))
 
     def _reinforce(self, i: int, h: float) -> np.ndarray:
@@ -424,11 +420,8 @@ class TamerLearner(BaselineFacts):
         found: dict[str, Any] = {}
 
         def layout(header: dict[str, Any]) -> dict[str, tuple[str, tuple[int, ...]]]:
-            units = found["units"] = _validate_units(header["units"])
-            try:
-                params = found["params"] = TamerParams.from_dict(header["params"])
-            except (TypeError, ValueError) as exc:
-                raise LearnerFileError(path, "params", str(exc)) from None
+            units, params = header_units_params(path, header, TamerParams)
+            found.update(units=units, params=params)
             W, P = params.window, header["n_abstractions"]
             n = found["len"] = header_int(path, header, "history_len", 0, W)
             pos = found["pos"] = header_int(path, header, "history_pos", 0, W - 1)

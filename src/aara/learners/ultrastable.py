@@ -48,11 +48,12 @@ from aara.learners.base import (
     check_seed,
     check_step_input,
     check_units,
+    header_units_params,
     read_learner_file,
     segments,
+    words32,
     write_learner_file,
 )
-from aara.model.batch import _validate_units
 from aara.model.report import StepReport
 
 __all__ = ["UltrastableLearner", "UltrastableParams"]
@@ -100,11 +101,6 @@ class UltrastableParams:
         return cls(**d)
 
 
-def _words(x: int, n: int) -> list[int]:
-    """x as n little-endian 32-bit words (fixed width, so streams never collide)."""
-    return [(x >> (32 * i)) & 0xFFFFFFFF for i in range(n)]
-
-
 class UltrastableLearner(BaselineFacts):
     """Ashby's ultrastable system, one step-function per unit (see the module docstring).
 
@@ -149,7 +145,7 @@ class UltrastableLearner(BaselineFacts):
         elif not isinstance(params, UltrastableParams):
             raise ValueError(f"params must be an UltrastableParams, got {params!r}")
         seed = check_seed(seed)
-        stream = (_TAG, *_words(seed, 2)) if _stream is None else tuple(_stream)
+        stream = (_TAG, *words32(seed, 2)) if _stream is None else tuple(_stream)
         self._setup(check_n_abstractions(n_abstractions), check_units(units), params, seed, stream)
         for i in range(len(self._units)):
             self._draw(i)
@@ -184,7 +180,7 @@ class UltrastableLearner(BaselineFacts):
         """Unit i's step-function value number ``jumps[i]``: b then S from U(−h, h)."""
         seg = self._seg[i]
         k = int(self._jumps[i])
-        rng = np.random.default_rng(np.random.SeedSequence([*self._stream, i, *_words(k, 2)]))
+        rng = np.random.default_rng(np.random.SeedSequence([*self._stream, i, *words32(k, 2)]))
         h = self._params.half_width
         n = seg.stop - seg.start
         self._b[seg] = rng.uniform(-h, h, size=n)
@@ -340,11 +336,7 @@ class UltrastableLearner(BaselineFacts):
         found: dict[str, Any] = {}
 
         def layout(header: dict[str, Any]) -> dict[str, tuple[str, tuple[int, ...]]]:
-            found["units"] = _validate_units(header["units"])
-            try:
-                found["params"] = UltrastableParams.from_dict(header["params"])
-            except (TypeError, ValueError) as exc:
-                raise LearnerFileError(path, "params", str(exc)) from None
+            found["units"], found["params"] = header_units_params(path, header, UltrastableParams)
             return cls._layout(header["n_abstractions"], found["units"])
 
         header, arrays = read_learner_file(path, KIND, layout)
@@ -355,7 +347,7 @@ class UltrastableLearner(BaselineFacts):
             found["units"],
             found["params"],
             seed,
-            (_TAG, *_words(seed, 2)),
+            (_TAG, *words32(seed, 2)),
         )
         self._restore(path, arrays)
         self._t = int(header["t"])
