@@ -306,17 +306,27 @@ def check_settings(folder: Path, config: Any, shared: dict[str, Any], hint: str)
             )
 
 
-def _clear_seeds_folder(out: Path) -> None:
-    seeds, foreign = _seed_folders(out)
+def clear_runs(
+    out: Path,
+    entries: Callable[[Path], tuple[dict[Any, Path], list[str]]],
+    files: frozenset[str],
+    folder_kind: str,
+) -> None:
+    """Remove the runs (``entries(out)``, as for :func:`plan_runs`) and the ``files`` of a
+    folder of runs; a folder holding anything else is refused, and nothing is removed."""
+    runs, foreign = entries(out)
     if foreign:
         raise NotARunFolderError(
-            f"{out} is not a folder of seed runs (it holds {_listing(foreign)}); "
-            "refusing to remove it"
+            f"{out} is not {folder_kind} (it holds {_listing(foreign)}); refusing to remove it"
         )
-    for folder in seeds.values():
+    for folder in runs.values():
         remove_run(folder)
-    for name in SEEDS_FILES - {LOCK_NAME}:
+    for name in files - {LOCK_NAME}:
         (out / name).unlink(missing_ok=True)
+
+
+def _clear_seeds_folder(out: Path) -> None:
+    clear_runs(out, _seed_folders, SEEDS_FILES, "a folder of seed runs")
 
 
 #: Errors of a seed's process that say the run was cut, not that it failed.

@@ -36,7 +36,7 @@ import numpy as np
 from aara.experiment.aggregate import (
     _comparable,
     _error_text,
-    _listing,
+    clear_runs,
     collect_runs,
     plan_runs,
     run_in_processes,
@@ -44,7 +44,6 @@ from aara.experiment.aggregate import (
 from aara.experiment.protocol import PAPER, Protocol
 from aara.experiment.records.base import (
     LOCK_NAME,
-    NotARunFolderError,
     write_json_atomic,
 )
 from aara.experiment.records.folders import (
@@ -217,20 +216,11 @@ def plan_compare(
 
 def _clear_comparison(out: Path) -> None:
     """Remove a comparison's runs and files (nothing else: a foreign entry is refused)."""
-    runs, foreign = _entries(out)
-    if foreign:
-        raise NotARunFolderError(
-            f"{out} is not a comparison's folder (it holds {_listing(foreign)}); "
-            "refusing to remove it"
-        )
-    for folder in runs.values():
-        remove_run(folder)
+    clear_runs(out, _entries, COMPARE_FILES, "a comparison's folder")
     for name in NAMES:
         sub = out / name
         if sub.is_dir() and not any(sub.iterdir()):
             sub.rmdir()
-    for name in COMPARE_FILES - {LOCK_NAME}:
-        (out / name).unlink(missing_ok=True)
 
 
 # --------------------------------------------------------------------------- running
