@@ -75,10 +75,11 @@ def _protocol_args(p: argparse.ArgumentParser, tasks: bool = False) -> None:
     p.add_argument(
         "--world",
         type=_scripted_world,
-        choices=("mujoco", "abstract"),
+        choices=("mujoco", "abstract", "fast"),
         default="mujoco",
         help="mujoco: the simulated iCub (default); abstract: a symbolic stand-in "
-        "of the same table, for fast studies",
+        "of the same table, for fast studies; fast: the abstract table's rules with the "
+        "simulated iCub's eye and timings (docs/fast-world.md)",
     )
     p.add_argument(
         "--max-trials",
@@ -591,6 +592,8 @@ def build_parser() -> argparse.ArgumentParser:
         "postures", help="re-solve the arm's postures by inverse kinematics", add_help=False
     )
     p.set_defaults(func=_forward("aara.world.postures"))
+    p = sub.add_parser("calibrate", help="rebuild the fast world's eye from MuJoCo records", add_help=False)  # noqa: E501
+    p.set_defaults(func=_forward("aara.world.calibration"))
     p = sub.add_parser("teach", help="teach the robot yourself, in the browser", add_help=False)
     p.set_defaults(func=_forward("aara.teach.server"))
     p = sub.add_parser(
@@ -629,7 +632,7 @@ def main(argv: list[str] | None = None) -> int:
     or a check that found problems, 130 interrupted."""
     argv = sys.argv[1:] if argv is None else argv
     ap = build_parser()
-    forwarded = {"situations", "pictures", "postures", "teach", "yarp"}
+    forwarded = {"situations", "pictures", "postures", "teach", "yarp", "calibrate"}
     try:
         if argv and argv[0] in forwarded:
             args = ap.parse_args(argv[:1])

@@ -28,7 +28,7 @@ from aara.model import AARA, Params
 from aara.tutor.scripted import ScriptedTutor, TutorTiming
 from aara.world.base import UNITS, Embodiment
 
-WORLDS = ("mujoco", "abstract")
+WORLDS = ("mujoco", "abstract", "fast")
 #: The learners that are AARA (one per update rule; ``params`` is their :class:`Params`).
 AARA_LEARNERS = {"aara": "threshold", "aara-multiplicative": "multiplicative"}
 #: What a learner is told of the scripted tutor's delay, unless its parameters say otherwise.
@@ -59,6 +59,10 @@ def make_world(name: str, **mujoco_options: Any) -> Embodiment:
         from aara.world.abstract import AbstractTabletop
 
         return AbstractTabletop()
+    if name == "fast":  # the abstract table's rules, MuJoCo's eye and timings
+        from aara.world.fast import FastTabletop
+
+        return FastTabletop()
     raise ValueError(f"unknown world {name!r}; expected one of {WORLDS}")
 
 
@@ -254,7 +258,7 @@ def run_experiment(
         raise
     exp = Experiment(
         env,
-        perception,
+        getattr(env, "perceive", perception),  # a calibrated world gives p itself (fast)
         model,
         ScriptedTutor(timing, tables=protocol.tables),
         protocol,

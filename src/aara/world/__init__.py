@@ -73,7 +73,7 @@ __all__ = [
 ]
 
 #: The embedded worlds by name, for every command and page that offers a choice.
-WORLDS: tuple[str, ...] = ("mujoco", "abstract")
+WORLDS: tuple[str, ...] = ("mujoco", "abstract", "fast")
 #: The real robot over YARP (:mod:`aara.world.yarp`): only a person can teach it (its
 #: table does not report the balls), so it is not one of ``WORLDS``.
 REAL_WORLDS: tuple[str, ...] = ("yarp",)
@@ -101,6 +101,10 @@ def make_world(name: str, **mujoco_options: object) -> Embodiment:
         from aara.world.abstract import AbstractTabletop
 
         return AbstractTabletop()
+    if name == "fast":  # the abstract table's rules with MuJoCo's eye and timings
+        from aara.world.fast import FastTabletop
+
+        return FastTabletop()
     if name == "yarp":  # imports yarp only now
         from aara.world.yarp.embodiment import YarpTabletop
 
