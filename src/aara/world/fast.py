@@ -26,6 +26,7 @@ validation can say how much of a run was seen exactly. Validation against MuJoCo
 from __future__ import annotations
 
 import hashlib
+import os
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -70,6 +71,19 @@ _ENCODER = {0: 1.0, 1: 0.55, None: 0.0}
 #: The arm timing used for a move the table has never seen (MuJoCo's usual 1 s move).
 DEFAULT_MOVE = (6, 11)
 _HUGE = 10**6
+#: An environment variable naming another calibration file for worlds made without one
+#: (``aara run --world fast`` in a study of the calibration itself).
+CALIBRATION_ENV = "AARA_FAST_CALIBRATION"
+#: The flat pixel indices of each cell of the 320 x 240 frame (column-major cells), row by
+#: row inside the cell; and the ranks 0..399 of a cell's pixels.
+_RANKS = np.arange(CELL_AREA)
+_CELL_PIXELS = np.array(
+    [
+        [(row * 20 + i) * 320 + col * 20 + j for i in range(20) for j in range(20)]
+        for col in range(16)
+        for row in range(12)
+    ]
+)
 
 
 @dataclass(frozen=True)
@@ -140,7 +154,8 @@ class FastTabletop(AbstractTabletop):
     Parameters
     ----------
     calibration : Calibration, str, Path or None
-        The table, or a ``.npz`` file of one; None: the one shipped with the package.
+        The table, or a ``.npz`` file of one; None: the file named by the environment
+        variable ``AARA_FAST_CALIBRATION`` if set, else the one shipped with the package.
 
     Raises
     ------
@@ -150,7 +165,8 @@ class FastTabletop(AbstractTabletop):
 
     def __init__(self, calibration: Calibration | str | Path | None = None) -> None:
         if calibration is None or isinstance(calibration, (str, Path)):
-            path = Path(calibration) if calibration is not None else default_path()
+            env = os.environ.get(CALIBRATION_ENV)
+            path = Path(calibration or env or default_path())
             cal = Calibration.load(path)
             digest = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
         elif isinstance(calibration, Calibration):
@@ -164,9 +180,10 @@ class FastTabletop(AbstractTabletop):
         self._arm_t = {k: tuple(v) for k, v in t["arm"].items()}
         self._hand_t = {k: tuple(v) for k, v in t["hand"].items()}
         self._roll_t = {k: list(v) for k, v in t["roll"].items()}
-        self._eye_index: dict[str, list[str]] = {}
-        for k in cal.eye:
-            self._eye_index.setdefault(k.split("|")[1], []).append(k)
+        self._eye_index: dict[str, list[tuple[str, str, tuple, tuple]]] = {}
+        for k in sorted(cal.eye):
+            c, b, a, h = k.split("|")
+            self._eye_index.setdefault(b, []).append((k, c, _parse_arm(a), _parse_hand(h)))
         self._memo: dict[str, tuple[str | None, str]] = {}
         self._pmemo: dict[str, tuple[str, str]] = {}
         self.lookups: Counter[str] = Counter()
@@ -325,21 +342,20 @@ class FastTabletop(AbstractTabletop):
             want_a, want_h = _parse_arm(arm), _parse_hand(hand)
             best, best_cost = None, (float(_HUGE), 0.0, 0.0)
             places = [ball] + ([ball.split(":")[2]] if ball.startswith("roll:") else [])
-            cands = [k for pl in places for k in self._eye_index.get(pl, [])]
+            groups = [pl for pl in places if pl in self._eye_index]
             if ball.startswith("roll:"):
                 pre = ":".join(ball.split(":")[:3]) + ":"
-                cands += [
-                    k for b, ks in self._eye_index.items() if b.startswith(pre) for k in ks
-                ]
-            for k in sorted(set(cands)):
-                c2, b2, a2, h2 = k.split("|")
-                cost = (
-                    _ball_cost(ball, b2),
-                    _hand_cost(want_h, _parse_hand(h2)) + _arm_cost(want_a, _parse_arm(a2)),
-                    0.0 if c2 == colour else 1.0,
-                )
-                if cost < best_cost:
-                    best, best_cost = k, cost
+                groups += [b for b in self._eye_index if b.startswith(pre) and b != ball]
+            for b2 in sorted(set(groups)):
+                bcost = _ball_cost(ball, b2)
+                for k, c2, a2, h2 in self._eye_index[b2]:
+                    cost = (
+                        bcost,
+                        _hand_cost(want_h, h2) + _arm_cost(want_a, a2),
+                        0.0 if c2 == colour else 1.0,
+                    )
+                    if cost < best_cost:
+                        best, best_cost = k, cost
             got = (best, "fallback") if best is not None else (None, "missing")
             self._memo[key] = got
         return got
@@ -425,7 +441,7 @@ class FastTabletop(AbstractTabletop):
         ball.rolling_to, ball.rolling_left = to, len(seq)
         if seq:
             ball.where = seq[0]
-            self._rolls[name] = (origin, to, 1, seq)
+            self._rolls[name] = (origin, to, 0, seq)  # age 1 once this step is over
         else:
             ball.where = to
             self._rolls.pop(name, None)
@@ -436,7 +452,9 @@ class FastTabletop(AbstractTabletop):
             if roll is None:
                 continue
             origin, to, age, seq = roll
-            if age >= len(seq):
+            if age == 0:  # started in this step
+                self._rolls[name] = (origin, to, 1, seq)
+            elif age >= len(seq):
                 b.where, b.rolling_to, b.rolling_left = to, None, 0
                 del self._rolls[name]
             else:
@@ -450,6 +468,9 @@ class FastTabletop(AbstractTabletop):
             for name, b in self.balls.items():
                 if not taken and b.where == "POS4" and name not in self._rolls:
                     self._start_roll(b, "POS3", 1, name)
+                    if name in self._rolls:
+                        o, d, _, s = self._rolls[name]
+                        self._rolls[name] = (o, d, 1, s)
                     taken = True
 
     def _calibrated_p(self, keys: tuple[str, ...]) -> np.ndarray:
@@ -484,18 +505,15 @@ class FastTabletop(AbstractTabletop):
         """A 320 x 240 image whose perception is ``p``'s visual part, exactly: in each
         cell, ``count`` pixels of the ball's pure hue, row by row (green first, then
         blue after it, in the same cell)."""
-        img = np.full((240, 320, 3), GREY, dtype=np.uint8)
-        flat = img.reshape(12, 20, 16, 20, 3).transpose(0, 2, 1, 3, 4)  # a view: cells
+        img = np.full((240 * 320, 3), GREY, dtype=np.uint8)
         counts = np.rint(p[GREEN0:] * CELL_AREA).astype(np.int64)
-        for c in np.flatnonzero(counts[:N_CELLS] + counts[N_CELLS:]):
-            col, row = divmod(int(c), 12)
-            start = 0
-            for colour, n in (("green", counts[c]), ("blue", counts[N_CELLS + c])):
-                if n:
-                    idx = np.arange(start, start + n)
-                    flat[row, col, idx // 20, idx % 20] = PAINT[colour]
-                    start += n
-        return img
+        g, b = counts[:N_CELLS, None], counts[N_CELLS:, None]
+        on = np.flatnonzero(g[:, 0] + b[:, 0])
+        ranks = _RANKS[None, :]
+        pix = _CELL_PIXELS[on]
+        img[pix[ranks < g[on]]] = PAINT["green"]
+        img[pix[(ranks >= g[on]) & (ranks < g[on] + b[on])]] = PAINT["blue"]
+        return img.reshape(240, 320, 3)
 
 
 __all__ = ["CalibrationError", "FastObservation", "FastTabletop"]
