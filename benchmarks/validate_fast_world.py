@@ -134,8 +134,8 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     seeds = res["seeds"]
     print(f"{len(seeds)} seeds on both worlds: {seeds[0]}..{seeds[-1]}")
-    print(f"| figure | MuJoCo median (min-max) | fast median (min-max) | Mann-Whitney p "
-          f"| Spearman ρ |")  # fmt: skip
+    print("| figure | MuJoCo median (min-max) | fast median (min-max) | Mann-Whitney p "
+          "| Spearman ρ |")  # fmt: skip
     print("|---|---|---|---|---|")
 
     def fmt(v):

@@ -15,8 +15,8 @@ from aara.world.calibration import (
     CalibrationError,
     build_calibration,
     default_path,
-    main as calibrate_main,
 )
+from aara.world.calibration import main as calibrate_main
 from aara.world.fast import FastObservation, FastTabletop
 
 FIXTURE = Path(__file__).parent / "data" / "fast_record"

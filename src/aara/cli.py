@@ -592,7 +592,9 @@ def build_parser() -> argparse.ArgumentParser:
         "postures", help="re-solve the arm's postures by inverse kinematics", add_help=False
     )
     p.set_defaults(func=_forward("aara.world.postures"))
-    p = sub.add_parser("calibrate", help="rebuild the fast world's eye from MuJoCo records", add_help=False)  # noqa: E501
+    p = sub.add_parser(
+        "calibrate", help="rebuild the fast world's eye from MuJoCo records", add_help=False
+    )
     p.set_defaults(func=_forward("aara.world.calibration"))
     p = sub.add_parser("teach", help="teach the robot yourself, in the browser", add_help=False)
     p.set_defaults(func=_forward("aara.teach.server"))

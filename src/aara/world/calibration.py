@@ -163,7 +163,9 @@ class Calibration:
         except FileNotFoundError:
             raise CalibrationError(f"calibration file {path}: not found") from None
         except Exception as exc:  # not an npz, truncated, ...
-            raise CalibrationError(f"calibration file {path}: not a calibration table ({exc})")
+            raise CalibrationError(
+                f"calibration file {path}: not a calibration table ({exc})"
+            ) from None
         need = ("format", "eye_keys", "eye_counts", "eye_n", "proprio_keys", "proprio")
         missing = [k for k in (*need, "timings", "provenance") if k not in data]
         if missing:
@@ -173,8 +175,10 @@ class Calibration:
                 f"calibration file {path}: format {int(data['format'])}, expected {FORMAT}"
             )
         keys, counts = data["eye_keys"], data["eye_counts"]
-        if counts.ndim != 2 or counts.shape != (len(keys), N_CELLS) or len(data["eye_n"]) != len(
-            keys
+        if (
+            counts.ndim != 2
+            or counts.shape != (len(keys), N_CELLS)
+            or len(data["eye_n"]) != len(keys)
         ):
             raise CalibrationError(f"calibration file {path}: eye arrays of mismatched shapes")
         if counts.size and int(counts.max()) > CELL_AREA:
@@ -232,8 +236,10 @@ def _load_record(folder: Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
 
 def _tutor_moved(before: str, after: str) -> bool:
     """A change of a ball's place that only the tutor's hand makes (seen at once)."""
-    return after == "out" or before == "out" or (
-        after in ("POS1", "POS3", "POS5") and before not in ("held", "rolling")
+    return (
+        after == "out"
+        or before == "out"
+        or (after in ("POS1", "POS3", "POS5") and before not in ("held", "rolling"))
     )
 
 
@@ -275,9 +281,7 @@ def _states(rows: Sequence[dict[str, Any]]) -> tuple[_Track, dict[str, list]]:
             if r["arm_settled"]:
                 samples["arm:" + move_open["key"]].append([move_open["near"] or age, age])
                 move_open = None
-        arm_after.append(
-            arm_key(bool(r["arm_settled"]), r["arm_target"], a_from, age, a_clean)
-        )
+        arm_after.append(arm_key(bool(r["arm_settled"]), r["arm_target"], a_from, age, a_clean))
         if r["hand_target"] != prev["hand_target"]:
             h_start, h_held0 = j, bool(prev["hand_holding"])
             hand_open = {
@@ -315,7 +319,7 @@ def _states(rows: Sequence[dict[str, Any]]) -> tuple[_Track, dict[str, list]]:
         t = 1
         while t < n:
             origin = seen[t - 1]
-            if origin in ROLL_ORIGINS and seen[t] == "rolling" or (
+            if (origin in ROLL_ORIGINS and seen[t] == "rolling") or (
                 origin == "held" and seen[t] in ("POS1", "POS6")
             ):
                 # a roll from t: until the ball stays ROLL_STABLE steps at one place

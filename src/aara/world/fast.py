@@ -386,7 +386,9 @@ class FastTabletop(AbstractTabletop):
         return self.arm_age >= self.arm_timing[1]
 
     def _arm_key(self) -> str:
-        return arm_key(self._arm_settled(), self.arm_to, self.arm_from, self.arm_age, self.arm_clean)
+        return arm_key(
+            self._arm_settled(), self.arm_to, self.arm_from, self.arm_age, self.arm_clean
+        )
 
     def _hand_key(self) -> str:
         return hand_key(
@@ -462,9 +464,7 @@ class FastTabletop(AbstractTabletop):
                 self._rolls[name] = (origin, to, age + 1, seq)
         # a ball at POS4 rolls into POS3 once POS3 is free (MuJoCo's ramp)
         if "POS4>POS3" in self._roll_t:
-            taken = any(
-                b.where == "POS3" or b.rolling_to == "POS3" for b in self.balls.values()
-            )
+            taken = any(b.where == "POS3" or b.rolling_to == "POS3" for b in self.balls.values())
             for name, b in self.balls.items():
                 if not taken and b.where == "POS4" and name not in self._rolls:
                     self._start_roll(b, "POS3", 1, name)
