@@ -208,7 +208,27 @@ def _build_kwargs(args: argparse.Namespace) -> dict:
         "params": Params(rule=rule or AARA_LEARNERS[learner]) if learner in AARA_LEARNERS else None,
         "protocol": protocol,
         "max_steps": args.max_steps,
+        "scene": _scene_of(args),
     }
+
+
+def _scene_arg(p: argparse.ArgumentParser) -> None:
+    """``--scene`` of demo and run: a named scene of the MuJoCo world."""
+    from aara.experiment.run import SCENES
+
+    p.add_argument(
+        "--scene",
+        choices=SCENES,
+        default="default",
+        help="the MuJoCo world's scene: default, or hidden-carry (a broader thumb hides the "
+        "carried ball from the eye; docs/design.md §2); recorded in config.json",
+    )
+
+
+def _scene_of(args: argparse.Namespace) -> str:
+    if args.scene != "default" and args.world != "mujoco":
+        raise UsageError(f"argument --scene: {args.scene!r} is a scene of --world mujoco only")
+    return args.scene
 
 
 def _error(exc: BaseException | str) -> int:
@@ -453,6 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
         "run folder is never removed)",
     )
     _paper_args(p)
+    _scene_arg(p)
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser(
@@ -494,6 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(same options as the first time), and rewrite the aggregate",
     )
     _paper_args(p)
+    _scene_arg(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser(

@@ -52,7 +52,16 @@ from aara.experiment.records.reader import (
 )
 
 #: The arguments of :func:`~aara.experiment.run.settings` among ``run_seeds``' kwargs.
-SETTINGS = ("world", "params", "timing", "protocol", "max_steps", "learner", "learner_params")
+SETTINGS = (
+    "world",
+    "params",
+    "timing",
+    "protocol",
+    "max_steps",
+    "learner",
+    "learner_params",
+    "scene",
+)
 
 
 def _shipped_tasks_of(config: dict[str, Any]) -> Any:
@@ -69,7 +78,11 @@ def _shipped_tasks_of(config: dict[str, Any]) -> Any:
 
 #: What a ``config.json`` that lacks a setting held (records made before it existed); a
 #: callable gives it from the rest of the record.
-RECORDED_DEFAULTS: dict[str, Any] = {"learner": "aara", "tasks": _shipped_tasks_of}
+RECORDED_DEFAULTS: dict[str, Any] = {
+    "learner": "aara",
+    "tasks": _shipped_tasks_of,
+    "scene": "default",
+}
 
 #: The figures compared across seeds, as (key in summary["totals"], label).
 METRICS = (

@@ -45,21 +45,43 @@ TUTOR_DELAY: dict[str, dict[str, float]] = {
 }
 
 
-def make_world(name: str, **mujoco_options: Any) -> Embodiment:
+def make_world(name: str, scene: str = "default", **mujoco_options: Any) -> Embodiment:
     """The embedded worlds: ``"mujoco"`` (the simulated iCub; default) or ``"abstract"``.
 
+    ``scene`` names a scene of :data:`aara.world.mujoco_scene.SCENES` (the MuJoCo world
+    only: the abstract world has one table, and refuses any scene but ``"default"``);
     ``mujoco_options`` go to :class:`~aara.world.mujoco_world.MujocoTabletop` (e.g.
     ``scene_size``).
     """
+    check_scene(name, scene)
     if name == "mujoco":
         from aara.world.mujoco_world import MujocoTabletop
 
+        if scene != "default":
+            mujoco_options["scene"] = scene
         return MujocoTabletop(**mujoco_options)
     if name == "abstract":
         from aara.world.abstract import AbstractTabletop
 
         return AbstractTabletop()
     raise ValueError(f"unknown world {name!r}; expected one of {WORLDS}")
+
+
+#: The scenes of the MuJoCo world (:data:`aara.world.mujoco_scene.SCENES`, named here so
+#: that checking a name does not import MuJoCo).
+SCENES = ("default", "hidden-carry")
+
+
+def check_scene(world: str, scene: str) -> None:
+    """A ``ValueError`` unless ``scene`` is a scene of ``world`` (the abstract world has
+    only ``"default"``)."""
+    if not isinstance(scene, str) or scene not in SCENES:
+        raise ValueError(f"unknown scene {scene!r}; expected one of {SCENES}")
+    if world == "abstract" and scene != "default":
+        raise ValueError(
+            f"scene {scene!r} is a scene of the MuJoCo world; the abstract world has only "
+            "'default'"
+        )
 
 
 def versions() -> dict[str, str]:
@@ -155,22 +177,26 @@ def settings(
     max_steps: int = 60_000,
     learner: str = "aara",
     learner_params: dict[str, Any] | None = None,
+    scene: str = "default",
 ) -> dict[str, Any]:
     """What, besides the seed, decides a run's results: the fields of ``config.json`` that
     runs of one experiment share (``aara run --resume`` and ``aara compare --resume``
     check them). A record without ``"learner"`` (made before there was a choice) is AARA's;
-    one without ``"tasks"`` (made before tasks were files) taught the shipped E1, E2, E3.
+    one without ``"tasks"`` (made before tasks were files) taught the shipped E1, E2, E3;
+    one without ``"scene"`` (made before there were scenes) ran on ``"default"``.
 
     Raises
     ------
     ValueError
-        See :func:`resolve_learner`.
+        See :func:`resolve_learner`; a scene not of ``world`` (:func:`check_scene`).
     """
+    check_scene(world, scene)
     name, full = resolve_learner(learner, params, learner_params)
     timing = timing or TutorTiming()
     protocol = protocol or Protocol.paper()
     return {
         "world": world,
+        "scene": scene,
         "learner": name,
         "params": full,
         "tutor": {"kind": "scripted", "timing": asdict(timing)},
@@ -193,6 +219,7 @@ def run_experiment(
     figure: bool = True,
     learner: str = "aara",
     learner_params: dict[str, Any] | None = None,
+    scene: str = "default",
 ) -> dict[str, Any]:
     """Run the paper's experiment (or ``protocol``) with ``seed``; returns the summary.
 
@@ -208,6 +235,9 @@ def run_experiment(
         AARA's parameters (the AARA learners only; default the paper's).
     learner_params : dict, optional
         A baseline's parameters (see :func:`aara.learners.make_learner`).
+    scene : str
+        The MuJoCo world's scene (:data:`aara.world.mujoco_scene.SCENES`; default
+        ``"default"``), recorded in ``config.json``.
 
     Raises
     ------
@@ -226,15 +256,16 @@ def run_experiment(
         raise ValueError(f"unknown world {world!r}; expected one of {WORLDS}")
     timing = timing or TutorTiming()
     protocol = protocol or Protocol.paper()
-    shared = settings(world, params, timing, protocol, max_steps, learner, learner_params)
+    shared = settings(world, params, timing, protocol, max_steps, learner, learner_params, scene)
     check_run_folder(out, overwrite)
     perception = Perception()
-    env = make_world(world)
+    env = make_world(world, scene)
     try:
         model = build_learner(shared["learner"], shared["params"], perception.n_elements, seed)
         config = {
             "seed": seed,
             "world": world,
+            "scene": scene,
             "world_info": asdict(env.info),
             "units": UNITS,
             "n_abstractions": perception.n_elements,

@@ -32,7 +32,7 @@ at import: if your program imported ``mujoco`` before :mod:`aara.world`, set
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # also done by aara.world's __init__
@@ -103,6 +103,30 @@ PARK: dict[str, tuple[float, float, float]] = {
 
 
 @dataclass(frozen=True)
+class HandShape:
+    """The primitive hand's finger and thumb sizes (m; ``docs/design.md`` §2).
+
+    The default is the hand of every run so far. A variant may give longer fingers or a
+    longer, wider thumb (:data:`SCENES`): the palm, the grasp point and the closure
+    joints stay where they are, so the postures and the grasp are unchanged.
+    """
+
+    #: Lengths of the proximal, middle and distal finger rows.
+    finger_lengths: tuple[float, float, float] = (0.025, 0.021, 0.017)
+    #: Half-width of a finger segment.
+    finger_radius: float = 0.0068
+    #: Lengths of the thumb's base and tip segments.
+    thumb_lengths: tuple[float, float] = (0.024, 0.022)
+    #: Half-widths of the thumb's base and tip segments (their half-thickness is
+    #: ``thumb_thickness``).
+    thumb_widths: tuple[float, float] = (0.0078, 0.0078)
+    thumb_thickness: float = 0.0075
+
+
+DEFAULT_HAND = HandShape()
+
+
+@dataclass(frozen=True)
 class TableLayout:
     """The geometry of the table, the ramp, the balls and the eye (``docs/design.md`` §2).
 
@@ -135,6 +159,8 @@ class TableLayout:
     eye_fovy: float = 60.0
     eye_size: tuple[int, int] = (240, 320)  # height, width
     floor_z: float = -0.60
+    #: The hand's finger and thumb sizes.
+    hand: HandShape = DEFAULT_HAND
     neck_deg: dict[str, float] = field(default_factory=lambda: dict(NECK_DEG))
 
     def ramp_rotation(self) -> np.ndarray:
@@ -147,6 +173,48 @@ class TableLayout:
 
 
 DEFAULT_LAYOUT = TableLayout()
+
+#: The broader thumb of the ``"hidden-carry"`` scene (half-widths of its two segments, m).
+BROAD_THUMB = HandShape(thumb_widths=(0.012, 0.012))
+
+#: The named scenes of the MuJoCo world (``MujocoTabletop(scene=NAME)``, ``aara demo
+#: --scene NAME``), each a complete layout:
+#:
+#: - ``"default"``: the scene of every run so far (:data:`DEFAULT_LAYOUT`).
+#: - ``"hidden-carry"``: the same table, eye and postures, with a broader thumb (24 mm
+#:   across instead of 15.6 mm). The paper's iCub hand "partially obscured the ball from
+#:   vision"; our primitive hand shows the eye the carried ball through the gap between
+#:   the thumb and the palm, and in the first 0.4 s of the lift from POS1 the ball lights
+#:   ``g67``, a cell of the ball resting at POS1 (0.70 on the default scene, 0.42 here,
+#:   below α = 0.5). The fingers are not changed (they are out of the eye's view in the
+#:   carry: longer ones changed nothing), nor the lift's path or the eye (every lift
+#:   direction tried, and turning the palm toward the eye within the arm's reach, still
+#:   showed half a cell of the ball on the POS1 cells). The held ball at POS2 stays on
+#:   its cells (g99 0.96, g111 0.60), and ``aara situations`` passes: the broad thumb
+#:   also covers part of the ball at POS1 under the open hand, and the situations stay
+#:   told apart. See ``docs/design.md`` §2.
+SCENES: dict[str, TableLayout] = {
+    "default": DEFAULT_LAYOUT,
+    "hidden-carry": replace(DEFAULT_LAYOUT, hand=BROAD_THUMB),
+}
+
+
+def scene_layout(name: str) -> TableLayout:
+    """The layout of a named scene of :data:`SCENES`.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not one of :data:`SCENES`.
+    """
+    if not isinstance(name, str) or name not in SCENES:
+        raise ValueError(f"unknown scene {name!r}; expected one of {tuple(SCENES)}")
+    return SCENES[name]
+
+
+def scene_name(layout: TableLayout) -> str | None:
+    """The name of ``layout`` in :data:`SCENES`, None if it is none of them."""
+    return next((k for k, v in SCENES.items() if v == layout), None)
 
 
 def _rot_x(a: float) -> np.ndarray:
@@ -247,7 +315,7 @@ def _visual_segment(body: mujoco.MjsBody, a, b, half_w: float, half_h: float, rg
     g.density = 300.0
 
 
-def _add_hand(spec: mujoco.MjSpec) -> None:
+def _add_hand(spec: mujoco.MjSpec, shape: HandShape = DEFAULT_HAND) -> None:
     """The primitive hand on ``r_hand``: palm, 4 fingers of 3 rows, a thumb of 2."""
     hand = spec.body("r_hand")
     for g in hand.geoms:  # the official rigid hand mesh: kept, hidden (group 3)
@@ -267,8 +335,8 @@ def _add_hand(spec: mujoco.MjSpec) -> None:
     site.rgba = (1.0, 0.0, 1.0, 0.0)
 
     zs = (0.0015, 0.0170, 0.0325, 0.0480)
-    lengths = (0.025, 0.021, 0.017)
-    radius = 0.0068
+    lengths = shape.finger_lengths
+    radius = shape.finger_radius
     knuckle = np.array([-0.080, 0.004, 0.0])
     parent = hand
     names = (HAND_JOINT, "r_finger_mid", "r_finger_dist")
@@ -291,7 +359,7 @@ def _add_hand(spec: mujoco.MjSpec) -> None:
         parent = b
     # thumb: at the palm's +z edge, sticking out along +z; it curls toward the palm (−y)
     parent = hand
-    tlen = (0.024, 0.022)
+    tlen = shape.thumb_lengths
     for k, jname in enumerate(("r_thumb_base", "r_thumb_tip")):
         b = parent.add_body()
         b.name = f"r_thumb{k + 1}"
@@ -304,7 +372,7 @@ def _add_hand(spec: mujoco.MjSpec) -> None:
         j.range = np.array([-0.05, HAND_RANGE * HAND_COUPLING[jname] + 0.05])
         j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         j.armature = 0.0005
-        _visual_segment(b, (0.0, 0.0, 0.0), (0.0, 0.0, tlen[k]), 0.0078, 0.0075, skin)
+        _visual_segment(b, (0.0, 0.0, 0.0), (0.0, 0.0, tlen[k]), shape.thumb_widths[k], shape.thumb_thickness, skin)
         parent = b
     for jname, coef in HAND_COUPLING.items():
         e = spec.add_equality()
@@ -512,7 +580,7 @@ def build_spec(layout: TableLayout = DEFAULT_LAYOUT) -> mujoco.MjSpec:
     vis.headlight.ambient = np.array([0.35, 0.35, 0.35])
     vis.headlight.diffuse = np.array([0.45, 0.45, 0.45])
     vis.headlight.specular = np.array([0.1, 0.1, 0.1])
-    _add_hand(spec)
+    _add_hand(spec, layout.hand)
     _add_table_and_ramp(spec, layout)
     _add_balls(spec, layout)
     _add_actuators(spec)

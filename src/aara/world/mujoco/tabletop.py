@@ -47,7 +47,10 @@ class MujocoTabletop(Embodiment):
     Parameters
     ----------
     layout : aara.world.mujoco_scene.TableLayout
-        Geometry of the table, ramp, balls and eye.
+        Geometry of the table, ramp, balls, hand and eye.
+    scene : str or None
+        A named scene of :data:`aara.world.mujoco_scene.SCENES` (``"default"``,
+        ``"hidden-carry"``), instead of ``layout``; a ``ValueError`` if unknown.
     scene_size : tuple of int
         (height, width) of :meth:`render`'s view for people.
     cull : bool
@@ -74,9 +77,16 @@ class MujocoTabletop(Embodiment):
         self,
         layout: ms.TableLayout = ms.DEFAULT_LAYOUT,
         *,
+        scene: str | None = None,
         scene_size: tuple[int, int] = (480, 640),
         cull: bool = True,
     ):
+        if scene is not None:
+            if layout is not ms.DEFAULT_LAYOUT:
+                raise ValueError("give a layout or a scene, not both")
+            layout = ms.scene_layout(scene)
+        #: The scene's name in ``SCENES`` (None: a layout of your own).
+        self.scene_name = ms.scene_name(layout)
         self.layout = layout
         self.model = m = ms.build_model(layout)
         self.data = d = mujoco.MjData(m)
