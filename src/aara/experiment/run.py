@@ -79,8 +79,7 @@ def check_scene(world: str, scene: str) -> None:
         raise ValueError(f"unknown scene {scene!r}; expected one of {SCENES}")
     if world == "abstract" and scene != "default":
         raise ValueError(
-            f"scene {scene!r} is a scene of the MuJoCo world; the abstract world has only "
-            "'default'"
+            f"scene {scene!r} is a scene of the MuJoCo world; the abstract world has only 'default'"
         )
 
 

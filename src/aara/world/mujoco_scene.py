@@ -175,24 +175,23 @@ class TableLayout:
 DEFAULT_LAYOUT = TableLayout()
 
 #: The broader thumb of the ``"hidden-carry"`` scene (half-widths of its two segments, m).
-BROAD_THUMB = HandShape(thumb_widths=(0.012, 0.012))
+BROAD_THUMB = HandShape(thumb_widths=(0.015, 0.015))
 
 #: The named scenes of the MuJoCo world (``MujocoTabletop(scene=NAME)``, ``aara demo
 #: --scene NAME``), each a complete layout:
 #:
 #: - ``"default"``: the scene of every run so far (:data:`DEFAULT_LAYOUT`).
-#: - ``"hidden-carry"``: the same table, eye and postures, with a broader thumb (24 mm
+#: - ``"hidden-carry"``: the same table, eye and postures, with a broader thumb (30 mm
 #:   across instead of 15.6 mm). The paper's iCub hand "partially obscured the ball from
 #:   vision"; our primitive hand shows the eye the carried ball through the gap between
-#:   the thumb and the palm, and in the first 0.4 s of the lift from POS1 the ball lights
-#:   ``g67``, a cell of the ball resting at POS1 (0.70 on the default scene, 0.42 here,
-#:   below α = 0.5). The fingers are not changed (they are out of the eye's view in the
-#:   carry: longer ones changed nothing), nor the lift's path or the eye (every lift
-#:   direction tried, and turning the palm toward the eye within the arm's reach, still
-#:   showed half a cell of the ball on the POS1 cells). The held ball at POS2 stays on
-#:   its cells (g99 0.96, g111 0.60), and ``aara situations`` passes: the broad thumb
-#:   also covers part of the ball at POS1 under the open hand, and the situations stay
-#:   told apart. See ``docs/design.md`` §2.
+#:   the thumb and the palm, and in the lift from POS1 the ball lights cells of the ball
+#:   resting at POS1 (``g67`` at 0.70, ``g68`` at 0.43 on the default scene, against
+#:   α = 0.3). With the broad thumb no such cell reaches 0.25 along the carries to POS2,
+#:   POS5 and POS6. The fingers are not changed (out of the eye's view in the carry:
+#:   longer ones changed nothing), nor the lift's path or the eye (every lift direction
+#:   tried, and turning the palm toward the eye within the arm's reach, still showed the
+#:   ball on the POS1 cells). The held ball at POS2 stays on its cells (``g99`` 0.89,
+#:   ``g111`` 0.56), and ``aara situations`` passes. See ``docs/design.md`` §2.
 SCENES: dict[str, TableLayout] = {
     "default": DEFAULT_LAYOUT,
     "hidden-carry": replace(DEFAULT_LAYOUT, hand=BROAD_THUMB),
@@ -372,7 +371,14 @@ def _add_hand(spec: mujoco.MjSpec, shape: HandShape = DEFAULT_HAND) -> None:
         j.range = np.array([-0.05, HAND_RANGE * HAND_COUPLING[jname] + 0.05])
         j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         j.armature = 0.0005
-        _visual_segment(b, (0.0, 0.0, 0.0), (0.0, 0.0, tlen[k]), shape.thumb_widths[k], shape.thumb_thickness, skin)
+        _visual_segment(
+            b,
+            (0.0, 0.0, 0.0),
+            (0.0, 0.0, tlen[k]),
+            shape.thumb_widths[k],
+            shape.thumb_thickness,
+            skin,
+        )
         parent = b
     for jname, coef in HAND_COUPLING.items():
         e = spec.add_equality()
