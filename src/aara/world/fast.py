@@ -29,7 +29,6 @@ import hashlib
 import os
 from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -86,11 +85,61 @@ _CELL_PIXELS = np.array(
 )
 
 
-@dataclass(frozen=True)
 class FastObservation(Observation):
-    """An :class:`~aara.world.base.Observation` that also carries its calibrated ``p``."""
+    """An :class:`~aara.world.base.Observation` that also carries its calibrated ``p``.
 
-    p: np.ndarray | None = None
+    Its ``image`` (a painting whose perception is ``p``) is made only when read: the
+    experiment loop perceives through :meth:`FastTabletop.perceive` and never needs it,
+    and painting was half of this world's step time. Like every observation it is
+    read-only.
+    """
+
+    p: np.ndarray | None
+
+    def __init__(
+        self,
+        time: float,
+        arm: np.ndarray,
+        hand: np.ndarray,
+        hand_velocity: np.ndarray,
+        p: np.ndarray,
+        image: np.ndarray | None = None,
+    ) -> None:
+        for name, value in (
+            ("time", time),
+            ("arm", arm),
+            ("hand", hand),
+            ("hand_velocity", hand_velocity),
+            ("p", p),
+            ("_image", image),
+        ):
+            object.__setattr__(self, name, value)
+
+    @property
+    def image(self) -> np.ndarray:  # type: ignore[override]
+        if self._image is None:
+            img = _paint_p(self.p)
+            img.flags.writeable = False
+            object.__setattr__(self, "_image", img)
+        return self._image
+
+    def __repr__(self) -> str:
+        return f"FastObservation(time={self.time!r}, p=<{int(np.count_nonzero(self.p))} on>)"
+
+
+class _Shared:
+    """One loaded calibration and its memoised look-ups (a fallback search costs
+    milliseconds; each state's answer never changes for one table)."""
+
+    def __init__(self, calibration: Calibration) -> None:
+        self.calibration = calibration
+        self.memo: dict[str, tuple[str | None, str]] = {}
+        self.pmemo: dict[str, tuple[str, str]] = {}
+        self.seen: dict[tuple[str, ...], tuple[np.ndarray, float, tuple]] = {}
+
+
+#: Calibration files loaded in this process, by the digest of their bytes.
+_LOADED: dict[str, _Shared] = {}
 
 
 def _parse_arm(k: str) -> tuple:
@@ -167,10 +216,17 @@ class FastTabletop(AbstractTabletop):
         if calibration is None or isinstance(calibration, (str, Path)):
             env = os.environ.get(CALIBRATION_ENV)
             path = Path(calibration or env or default_path())
-            cal = Calibration.load(path)
-            digest = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+            try:
+                digest = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+            except OSError:
+                digest = ""
+            shared = _LOADED.get(digest) if digest else None
+            if shared is None:
+                cal = Calibration.load(path)  # refuses a missing or bad file
+                shared = _LOADED[digest] = _Shared(cal)
+            cal = shared.calibration
         elif isinstance(calibration, Calibration):
-            cal, digest = calibration, "in-memory"
+            cal, digest, shared = calibration, "in-memory", _Shared(calibration)
         else:
             raise ValueError(
                 f"calibration must be a Calibration, a file or None, not {type(calibration)}"
@@ -184,8 +240,8 @@ class FastTabletop(AbstractTabletop):
         for k in sorted(cal.eye):
             c, b, a, h = k.split("|")
             self._eye_index.setdefault(b, []).append((k, c, _parse_arm(a), _parse_hand(h)))
-        self._memo: dict[str, tuple[str | None, str]] = {}
-        self._pmemo: dict[str, tuple[str, str]] = {}
+        # look-ups memoised per calibration file, shared by the worlds of one process
+        self._memo, self._pmemo, self._seen = shared.memo, shared.pmemo, shared.seen
         self.lookups: Counter[str] = Counter()
         self.fallbacks: Counter[str] = Counter()
         self._obs: tuple[tuple, FastObservation] | None = None
@@ -256,13 +312,22 @@ class FastTabletop(AbstractTabletop):
         keys = self.state_keys()
         if self._obs is not None and self._obs[0] == (self.t, keys):
             return self._obs[1]
-        p = self._calibrated_p(keys)
-        on = int(np.flatnonzero(p[:N_PROPRIO])[0]) if p[:N_PROPRIO].any() else None
+        seen = self._seen.get(keys)
+        if seen is None:
+            hows: list[tuple[str, str]] = []
+            p = self._calibrated_p(keys, hows)
+            p.flags.writeable = False
+            on = int(np.flatnonzero(p[:N_PROPRIO])[0]) if p[:N_PROPRIO].any() else None
+            seen = self._seen[keys] = (p, _ENCODER.get(on, 0.0), tuple(hows))
+        p, closure, hows = seen
+        for key, how in hows:  # every look-up counts, memoised or not
+            self.lookups[how] += 1
+            if how != "exact":
+                self.fallbacks[key] += 1
         obs = FastObservation(
             time=self.t * DT,
-            image=self._paint_p(p),
             arm=np.zeros(7),
-            hand=np.array([_ENCODER.get(on, 0.0)]),
+            hand=np.array([closure]),
             hand_velocity=np.zeros(1),
             p=p,
         )
@@ -473,47 +538,47 @@ class FastTabletop(AbstractTabletop):
                         self._rolls[name] = (o, d, 1, s)
                     taken = True
 
-    def _calibrated_p(self, keys: tuple[str, ...]) -> np.ndarray:
+    def _calibrated_p(self, keys: tuple[str, ...], hows: list[tuple[str, str]]) -> np.ndarray:
+        """``p`` of the state with eye and hand ``keys``; appends each look-up's
+        ``(key, how)`` to ``hows`` (counted by :meth:`observe`)."""
         p = np.zeros(GREEN0 + 2 * N_CELLS)
         for key, off in zip(keys[:2], (GREEN0, BLUE0), strict=True):
             if not key:
                 continue
             used, how = self.lookup(key)
-            self.lookups[how] += 1
-            if how != "exact":
-                self.fallbacks[key] += 1
+            hows.append((key, how))
             if used is not None:
                 p[off : off + N_CELLS] = self.calibration.eye[used] / CELL_AREA
-        p[:N_PROPRIO] = self._proprio(keys[2])
+        p[:N_PROPRIO] = self._proprio(keys[2], hows)
         return p
 
-    def _proprio(self, hkey: str) -> np.ndarray:
+    def _proprio(self, hkey: str, hows: list[tuple[str, str]]) -> np.ndarray:
         table = self.calibration.proprio
         if hkey in table:
-            self.lookups["exact"] += 1
+            hows.append((hkey, "exact"))
             return table[hkey]
         got = self._pmemo.get(hkey)
         if got is None:
             want = _parse_hand(hkey)
             best = min(sorted(table), key=lambda k: _hand_cost(want, _parse_hand(k)))
             got = self._pmemo[hkey] = (best, "fallback")
-        self.lookups["fallback"] += 1
-        self.fallbacks[hkey] += 1
+        hows.append((hkey, "fallback"))
         return table[got[0]]
 
-    def _paint_p(self, p: np.ndarray) -> np.ndarray:
-        """A 320 x 240 image whose perception is ``p``'s visual part, exactly: in each
-        cell, ``count`` pixels of the ball's pure hue, row by row (green first, then
-        blue after it, in the same cell)."""
-        img = np.full((240 * 320, 3), GREY, dtype=np.uint8)
-        counts = np.rint(p[GREEN0:] * CELL_AREA).astype(np.int64)
-        g, b = counts[:N_CELLS, None], counts[N_CELLS:, None]
-        on = np.flatnonzero(g[:, 0] + b[:, 0])
-        ranks = _RANKS[None, :]
-        pix = _CELL_PIXELS[on]
-        img[pix[ranks < g[on]]] = PAINT["green"]
-        img[pix[(ranks >= g[on]) & (ranks < g[on] + b[on])]] = PAINT["blue"]
-        return img.reshape(240, 320, 3)
+
+def _paint_p(p: np.ndarray) -> np.ndarray:
+    """A 320 x 240 image whose perception is ``p``'s visual part, exactly: in each
+    cell, ``count`` pixels of the ball's pure hue, row by row (green first, then
+    blue after it, in the same cell)."""
+    img = np.full((240 * 320, 3), GREY, dtype=np.uint8)
+    counts = np.rint(p[GREEN0:] * CELL_AREA).astype(np.int64)
+    g, b = counts[:N_CELLS, None], counts[N_CELLS:, None]
+    on = np.flatnonzero(g[:, 0] + b[:, 0])
+    ranks = _RANKS[None, :]
+    pix = _CELL_PIXELS[on]
+    img[pix[ranks < g[on]]] = PAINT["green"]
+    img[pix[(ranks >= g[on]) & (ranks < g[on] + b[on])]] = PAINT["blue"]
+    return img.reshape(240, 320, 3)
 
 
 __all__ = ["CalibrationError", "FastObservation", "FastTabletop"]
