@@ -42,10 +42,11 @@ from aara.world.base import (
     SceneState,
     TutorAction,
 )
+from aara.world.base import PUT_PLACES as BASE_PUT_PLACES
 
 #: Where the tutor can put a ball, and where a ball can be at a trial's start
-#: (``"hand"``: into the open hand at POS5).
-PUT_PLACES: tuple[str, ...] = ("POS1", "POS3", "hand")
+#: (``"hand"``: into the open hand at POS5); the world's :data:`~aara.world.base.PUT_PLACES`.
+PUT_PLACES: tuple[str, ...] = BASE_PUT_PLACES
 #: The hand as a person sees it.
 HAND_LOOKS: tuple[str, ...] = ("open", "closed", "moving")
 

@@ -6,7 +6,9 @@ situations the tutor tells apart (each by what a person at the table sees) with 
 appropriate reaction of each unit or ``"don't care"``, and which situations end a trial
 (``done``: the task is complete; ``reset``: off the task, the tutor lays the trial out
 again). The paper's environments are the shipped files ``tasks/E1.toml``, ``E2.toml``
-and ``E3.toml`` (:func:`shipped`); :func:`load_task` reads a shipped name or a path.
+and ``E3.toml`` (:func:`shipped`); the family beyond them is ``tasks/family/*.toml``
+(:data:`FAMILY`: E1, E2, E3 and the family's own; ``"family"`` names them all in
+:func:`load_tasks`); :func:`load_task` reads a shipped name or a path.
 
 The file maps one-to-one onto :class:`~aara.tutor.table.Table`::
 
@@ -60,6 +62,7 @@ from aara.world.base import BALLS, UNITS, SceneState
 
 __all__ = [
     "DONT_CARE",
+    "FAMILY",
     "SHIPPED",
     "TaskFileError",
     "load_task",
@@ -68,12 +71,20 @@ __all__ = [
     "shipped",
     "table_from_data",
     "table_to_data",
+    "task_path",
+    "trigger_of",
 ]
 
 #: The folder of the shipped task files.
 TASKS_DIR = Path(__file__).with_name("tasks")
 #: The shipped tasks, in the paper's order.
 SHIPPED: tuple[str, ...] = ("E1", "E2", "E3")
+#: The folder of the task family's own files (one task a file, named as the task).
+FAMILY_DIR = TASKS_DIR / "family"
+#: The task family: the paper's three, then the family's own files (by name).
+FAMILY: tuple[str, ...] = (*SHIPPED, *sorted(p.stem for p in FAMILY_DIR.glob("*.toml")))
+#: The name of the whole family in :func:`load_tasks` (``--tasks family``).
+FAMILY_NAME = "family"
 #: A unit's reaction that the tutor does not care about.
 DONT_CARE = "don't care"
 #: Where a ball is at a trial's start when it is off the table.
@@ -324,11 +335,11 @@ class _Reader:
             if key not in data:
                 raise TaskFileError(self.file, None, f"no {key!r} (a task needs {_TOP_REQUIRED})")
         name = self.string(data["name"], ("name",))
-        if not NAME.fullmatch(name) or name == "paper":
+        if not NAME.fullmatch(name) or name in ("paper", FAMILY_NAME):
             raise self.fail(
                 ("name",),
                 f"{name!r} is not a task name (a letter, then letters, digits, '_' or '-'; "
-                "not 'paper')",
+                f"not 'paper' or {FAMILY_NAME!r})",
             )
         task = self.string(data["task"], ("task",))
         phases = tuple(self.string(p, ("phases",)) for p in self.array(data["phases"], ("phases",)))
@@ -524,8 +535,8 @@ def _is_path(spec: str | Path) -> bool:
 
 
 def load_task(path_or_name: str | Path) -> Table:
-    """A task: a shipped name (``"E1"``, :data:`SHIPPED`) or a path to a ``.toml`` file
-    (anything with a ``/`` or ending in ``.toml``).
+    """A task: a shipped name (``"E1"``, ``"green-to-POS6"``: :data:`FAMILY`) or a path to
+    a ``.toml`` file (anything with a ``/`` or ending in ``.toml``).
 
     Raises
     ------
@@ -542,19 +553,52 @@ def load_task(path_or_name: str | Path) -> Table:
             reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
             raise TaskFileError(str(path), None, f"cannot read the task file: {reason}") from None
         return parse_task(text, str(path))
-    if path_or_name not in SHIPPED:
+    if path_or_name not in FAMILY:
         raise TaskFileError(
             path_or_name,
             None,
-            f"no such task; the shipped tasks are {', '.join(SHIPPED)} (a file: give its path, "
-            "ending in .toml)",
+            f"no such task; the shipped tasks are {', '.join(FAMILY)} ({FAMILY_NAME!r}: all "
+            "of them; a file: give its path, ending in .toml)",
         )
-    path = TASKS_DIR / f"{path_or_name}.toml"
-    return parse_task(path.read_text(encoding="utf-8"), f"{path_or_name}.toml")
+    folder = TASKS_DIR if path_or_name in SHIPPED else FAMILY_DIR
+    path = folder / f"{path_or_name}.toml"
+    table = parse_task(path.read_text(encoding="utf-8"), f"{path_or_name}.toml")
+    if table.env != path_or_name:
+        raise TaskFileError(str(path), None, f"the file names its task {table.env!r}")
+    return table
+
+
+def task_path(path_or_name: str | Path) -> Path:
+    """The file of a task: a shipped name's (:data:`FAMILY`), or the path given.
+
+    Raises
+    ------
+    TaskFileError
+        An unknown name.
+    """
+    if _is_path(path_or_name):
+        return Path(path_or_name)
+    if path_or_name not in FAMILY:
+        raise TaskFileError(str(path_or_name), None, "no such task")
+    return (TASKS_DIR if path_or_name in SHIPPED else FAMILY_DIR) / f"{path_or_name}.toml"
+
+
+def trigger_of(path_or_name: str | Path) -> str | None:
+    """A task file's one-line description of its trigger: its ``# trigger: ...`` comment
+    line (None if it has none or cannot be read)."""
+    try:
+        text = task_path(path_or_name).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError, TaskFileError):
+        return None
+    for line in text.splitlines():
+        if line.startswith("# trigger:"):
+            return line.removeprefix("# trigger:").strip()
+    return None
 
 
 def load_tasks(specs: str | Iterable[str | Path]) -> dict[str, Table]:
-    """Several tasks (``"E1,E2,my-task.toml"`` or a list), by their names, in order.
+    """Several tasks (``"E1,E2,my-task.toml"`` or a list), by their names, in order;
+    ``"family"`` stands for every task of :data:`FAMILY`.
 
     Raises
     ------
@@ -563,6 +607,7 @@ def load_tasks(specs: str | Iterable[str | Path]) -> dict[str, Table]:
     """
     items = [s.strip() for s in specs.split(",")] if isinstance(specs, str) else list(specs)
     items = [s for s in items if str(s)]
+    items = [x for s in items for x in (FAMILY if s == FAMILY_NAME else (s,))]
     if not items:
         raise TaskFileError("--tasks", None, "no task given")
     out: dict[str, Table] = {}

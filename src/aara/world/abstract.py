@@ -11,6 +11,11 @@ results to report come from :class:`~aara.world.mujoco_world.MujocoTabletop`.
 Timing (robot time): the arm moves between postures in ``arm_steps`` time-steps (1.5 s),
 the hand opens or closes in ``hand_steps`` (1 s); a ball released over the ramp rolls for
 ``roll_steps`` (1.2 s) to POS3, or to POS4 if POS3 is taken.
+
+Put down and picked up: a ball let go with the arm at POS1 or POS6 (heading there and
+nearest to it) comes to rest on the table there in 2 steps, and the hand closing there
+grasps it again, as it grasps a ball at POS1 or one lying in the open hand at POS5; let
+go anywhere else away from the ramp, it is dropped (``"elsewhere"``).
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ BALL_CELLS: dict[str, tuple[int, ...]] = {
     "POS3": (40, 41, 53),
     "POS4": (64, 65, 76, 77),
     "POS6": (160, 161, 172),  # not measured: a plausible spot on the table to the right
+    "POS6_under_hand": (160, 172),  # not measured: the hand over it hides part of it
     "elsewhere": (100, 101),  # not measured: a ball dropped on the table
 }
 HELD_CELLS: dict[str, tuple[int, ...]] = {
@@ -223,7 +229,7 @@ class AbstractTabletop(Embodiment):
                     "(the arm settled there) and empty"
                 )
             where = "POS5"
-        elif where in ("POS1", "POS3") and any(o.where == where for o in others):
+        elif where in ("POS1", "POS3", "POS6") and any(o.where == where for o in others):
             raise ValueError(f"{where} is taken by the other ball")
         if b.where == "held":  # taken out of the hand: the fingers close on nothing
             self.holding = None
@@ -244,10 +250,8 @@ class AbstractTabletop(Embodiment):
         if self._arm_nearest() != self.arm_to:  # the hand is not yet over the spot
             return None
         for name, b in self.balls.items():
-            if self.arm_to == "POS1" and b.where == "POS1":
-                return name
-            if self.arm_to == "POS5" and b.where == "POS5":
-                return name
+            if self.arm_to in ("POS1", "POS5", "POS6") and b.where == self.arm_to:
+                return name  # on the table at POS1 or POS6, or in the open hand at POS5
         return None
 
     def _release(self) -> None:
@@ -271,9 +275,9 @@ class AbstractTabletop(Embodiment):
             return HELD_CELLS[self._arm_nearest()]
         if b.where == "POS5":
             return HELD_CELLS["POS5"]
-        if b.where == "POS1":
-            over = self._arm_nearest() == "POS1"
-            return BALL_CELLS["POS1_under_hand" if over else "POS1"]
+        if b.where in ("POS1", "POS6"):
+            over = self._arm_nearest() == b.where
+            return BALL_CELLS[f"{b.where}_under_hand" if over else b.where]
         if b.where == "rolling":
             return ROLLING_CELLS
         return BALL_CELLS.get(b.where, ())

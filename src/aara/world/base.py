@@ -45,6 +45,9 @@ PLACES: tuple[str, ...] = ("POS1", "POS2", "POS3", "POS4", "POS5", "POS6")
 #: is not held; ``"out"`` a ball taken off the table by the tutor; ``"elsewhere"`` a
 #: ball at rest somewhere that is none of the named places (dropped on the table).
 WHERE: tuple[str, ...] = (*PLACES, "held", "rolling", "out", "elsewhere")
+#: Where the tutor can put a ball (:class:`TutorAction`): on the table at POS1, on the ramp
+#: at POS3, on the table at POS6, or into the open hand at POS5 (``"hand"``).
+PUT_PLACES: tuple[str, ...] = ("POS1", "POS3", "POS6", "hand")
 #: Where a ball is when the world cannot tell: a real table reports no ball positions
 #: (:mod:`aara.world.yarp`; its balls have this ``where`` and NaN position and speed).
 #: Not one of ``WHERE``: the scripted tutor, which reads the balls, cannot teach there.
@@ -173,8 +176,8 @@ class SceneState:
 class TutorAction:
     """One of the tutor's hand actions on the balls.
 
-    ``kind`` is ``"put"`` (with ``where`` one of ``"POS1"``, ``"POS3"``, ``"hand"``: into
-    the open hand at POS5) or ``"remove"`` (take the ball off the table).
+    ``kind`` is ``"put"`` (with ``where`` one of ``"POS1"``, ``"POS3"``, ``"POS6"``,
+    ``"hand"``: into the open hand at POS5) or ``"remove"`` (take the ball off the table).
     """
 
     kind: Literal["put", "remove"]
@@ -185,9 +188,9 @@ class TutorAction:
         if self.ball not in BALLS:
             raise ValueError(f"unknown ball {self.ball!r}; expected one of {BALLS}")
         if self.kind == "put":
-            if self.where not in ("POS1", "POS3", "hand"):
+            if self.where not in PUT_PLACES:
                 raise ValueError(
-                    f"a ball can be put at 'POS1', 'POS3' or 'hand', not {self.where!r}"
+                    f"a ball can be put at 'POS1', 'POS3', 'POS6' or 'hand', not {self.where!r}"
                 )
         elif self.kind == "remove":
             if self.where is not None:
@@ -222,7 +225,7 @@ class Embodiment(ABC):
     ) -> Observation:
         """Start afresh: arm and hand at their rest states, balls placed per ``layout``.
 
-        ``layout`` maps a ball name to ``"POS1"``, ``"POS3"``, ``"hand"`` or ``None``
+        ``layout`` maps a ball name to ``"POS1"``, ``"POS3"``, ``"POS6"``, ``"hand"`` or ``None``
         (off the table). Missing balls are off the table. The arm starts at POS5 with the
         hand open, as in the paper's run.
         """

@@ -7,6 +7,10 @@ hand; with no ball in reach the hand closes fully (on nothing). Opening lets go 
 ball once the fingers have opened to ``RELEASE`` (0.35), about 0.25 s after the hand
 starts opening; closing again before that keeps the grip.
 
+Put down and picked up: a ball let go at POS1 or POS6 falls the few millimetres to the
+table and rests there; closing there grasps it again (at POS6, where the posture holds a
+ball 5 mm above the table, the fingers lift it into the grip).
+
 A ball given into the open hand at POS5 rests in the palm, held there by the same weld
 (the palm faces up). Closing the hand then holds it; moving the arm away with the hand
 open drops it.
@@ -37,6 +41,9 @@ HAND_MIN_DURATION = 0.25
 #: grasp point stays within ``PALM_TOL`` (m) of where it is at POS5.
 PALM_UP = 0.7
 PALM_TOL = 0.01
+#: A ball whose centre is this close (m) to POS6's rest point lies on the table at POS6
+#: (the place's tolerance, :data:`aara.world.mujoco.reading.PLACE_TOL`).
+POS6_TOL = 0.02
 
 
 class Hand:
@@ -145,10 +152,20 @@ class Hand:
             return False
         self.path.stop_at(np.array([CONTACT]))
         if self.balls.mode[ball] != "rest":
+            if self._on_the_table_at_pos6(ball):
+                # the POS6 posture holds a ball 5 mm above the table: the fingers lift it
+                # into the grip, so that it is carried centred (welded where it lay, it
+                # came down off centre at POS1: 3 mm off the 4 mm spot, then 5 mm)
+                self.balls.set_pose(ball, self.grasp_point().copy())
+                mujoco.mj_kinematics(self.model, self.data)
             self.weld(ball)
         self.balls.mode[ball] = "held"
         self.holding = ball
         return True
+
+    def _on_the_table_at_pos6(self, ball: str) -> bool:
+        pos = self.balls.position(ball)
+        return bool(np.linalg.norm(pos - self.balls.rest["POS6"]) <= POS6_TOL)
 
     def let_go_when_open(self) -> None:
         """Opening, the fingers let go of the ball once they have opened to ``RELEASE``;

@@ -18,7 +18,7 @@ from aara.world.mujoco.balls import Balls
 from aara.world.mujoco.hand import Hand
 
 #: Where a ball can start at a reset (``"hand"``: into the open hand at POS5).
-START_PLACES = (None, "POS1", "POS3", "POS4", "hand")
+START_PLACES = (None, "POS1", "POS3", "POS4", "POS6", "hand")
 #: Where a ball can be staged.
 STAGE_PLACES = (None, "POS1", "POS3", "POS4", "POS6", "hand")
 
@@ -30,7 +30,9 @@ def check_start(layout: Mapping[str, str | None] | None) -> dict[str, str | None
         if name not in BALLS:
             raise ValueError(f"unknown ball {name!r}; expected one of {BALLS}")
         if where not in START_PLACES:
-            raise ValueError(f"a ball can start at POS1, POS3, POS4, 'hand' or None, not {where!r}")
+            raise ValueError(
+                f"a ball can start at POS1, POS3, POS4, POS6, 'hand' or None, not {where!r}"
+            )
     return layout
 
 
