@@ -54,7 +54,8 @@ situation covers every scene its ``when`` matches (E2's "blue held" with the gre
 POS1 as well as at POS3); narrow the ``when`` of a situation that should not.
 
 The abstract world has no ``stage`` of its own; :class:`StagedAbstract` adds one (it sets
-the world's state at once, as ``MujocoTabletop.stage`` does).
+the world's state at once, as ``MujocoTabletop.stage`` does, and, as there, a ball held at
+POS1 or POS6 knocks away the other ball lying there: not held by the world).
 
 Use::
 
@@ -246,6 +247,11 @@ def plan(tables: Mapping[str, Table]) -> Plan:
 
 
 # --------------------------------------------------------------------------- staging
+def other(ball: str) -> str:
+    """The other ball."""
+    return next(b for b in BALLS if b != ball)
+
+
 class StagedAbstract(AbstractTabletop):
     """The abstract world with a ``stage`` like :class:`MujocoTabletop`'s: it sets the
     arm settled at a posture, the hand open or closed (on nothing, or on a held ball at
@@ -295,6 +301,10 @@ class StagedAbstract(AbstractTabletop):
                 self.balls[b].where = "POS5" if w == "hand" else w
         if holding is not None:
             self.balls[holding].where = "held"
+            if arm in ("POS1", "POS6") and self.balls[other(holding)].where == arm:
+                # the held ball is where the other one lies: it knocks it away, as on the
+                # simulated iCub (the two would be painted in the same cells)
+                self.balls[other(holding)].where = "elsewhere"
         return self.observe()
 
 
@@ -695,6 +705,45 @@ def print_report(report: Report, out=None) -> None:
         )
 
 
+def _reaction_words(r) -> str:
+    from aara.tutor.table import Rule
+
+    return f"{r.name} at {r.at}" if isinstance(r, Rule) else str(r)
+
+
+def conflicts_by_task(report: Report) -> dict[str, list[str]]:
+    """For each task, the other tasks it is in conflict with (in the report's order)."""
+    envs = list(report.tasks)
+    out: dict[str, set[str]] = {env: set() for env in envs}
+    for p in report.conflicts:
+        a, b = p.closest[0].task, p.closest[1].task
+        out[a].add(b)
+        out[b].add(a)
+    return {env: [e for e in envs if e in out[env]] for env in envs}
+
+
+def markdown_table(report: Report, triggers: Mapping[str, str | None] | None = None) -> str:
+    """The tasks as a Markdown table: task, trigger (``triggers``, e.g. the files'
+    ``# trigger:`` lines, :func:`~aara.tutor.taskfile.trigger_of`), the reactions each
+    situation wants (don't-care situations left out) and the tasks it conflicts with."""
+    triggers = dict(triggers or {})
+    conflicts = conflicts_by_task(report)
+    lines = [
+        f"| task | trigger | reactions | in conflict with (the {report.world} world) |",
+        "|---|---|---|---|",
+    ]
+    for env, table in report.tasks.items():
+        wants = []
+        for row in table.rows:
+            if row.react:
+                parts = [f"{u} {_reaction_words(r)}" for u, r in row.react.items()]
+                wants.append(f"{row.name}: {', '.join(parts)}")
+        trig = triggers.get(env) or table.task
+        others = ", ".join(conflicts[env]) or "none"
+        lines.append(f"| {env} | {trig} | {'; '.join(wants)} | {others} |")
+    return "\n".join(lines)
+
+
 # --------------------------------------------------------------------------- command
 def add_arguments(ap: argparse.ArgumentParser) -> None:
     """The options of ``aara tasks check``."""
@@ -720,6 +769,11 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
         help="the threshold, >= 0 (default: the paper's)",
     )
     ap.add_argument("--json", action="store_true", help="print JSON")
+    ap.add_argument(
+        "--markdown",
+        action="store_true",
+        help="print the tasks as a Markdown table: task, trigger, reactions, conflicts",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -732,7 +786,14 @@ def run(args: argparse.Namespace) -> int:
         print(" ".join(str(exc).split()), file=sys.stderr)
         return 2
     report = check_tasks(tables, world=args.world, alpha=args.alpha)
-    if args.json:
+    if args.markdown:
+        from aara.tutor.taskfile import FAMILY, FAMILY_NAME, trigger_of
+
+        # load_tasks keeps the order of the specs, "family" expanded
+        paths = [x for spec in specs for x in (FAMILY if spec == FAMILY_NAME else (spec,))]
+        by_env = dict(zip(tables, paths, strict=True))
+        print(markdown_table(report, {env: trigger_of(spec) for env, spec in by_env.items()}))
+    elif args.json:
         print(json.dumps(to_json(report), indent=1))
     else:
         print_report(report)
