@@ -544,7 +544,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="keep the runs that finished (same options as the first time), make the "
         "others again from scratch, and rewrite the table, aggregate and figure",
     )
-    _protocol_args(p)
+    _protocol_args(p, tasks=True)
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("plot", help="redraw Figure 5 from a run folder")

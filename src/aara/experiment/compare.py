@@ -54,7 +54,6 @@ from aara.experiment.records.folders import (
 )
 from aara.learners.registry import NAMES
 from aara.tutor.scripted import TutorTiming
-from aara.tutor.situations import ENVIRONMENTS, PHASES
 
 __all__ = [
     "COLUMNS",
@@ -133,7 +132,8 @@ def max_steps_for(protocol: Protocol, timing: TutorTiming | None = None) -> int:
     """
     timing = timing or TutorTiming()
     stuck = timing.steps(timing.stuck)
-    return sum(v.max_trials * (len(PHASES[v.env]) + 1) * stuck for v in protocol.visits)
+    phases = {t.env: t.phases for t in protocol.tasks}  # the tasks of --tasks, by name
+    return sum(v.max_trials * (len(phases[v.env]) + 1) * stuck for v in protocol.visits)
 
 
 MAX_STEPS_RULE = (
@@ -470,7 +470,7 @@ def summarize(
     * ``np_first_visits`` / ``np_later_visits``: NPs on first visits / on the others;
     * ``steps``, ``wall_time_s``: the run's time-steps and wall time.
     """
-    envs = [e for e in ENVIRONMENTS if any(v.env == e for v in protocol.visits)]
+    envs = [e for e in protocol.names if any(v.env == e for v in protocol.visits)]
     out: dict[str, Any] = {}
     for name in learners:
         per_seed: dict[str, dict[str, Any]] = {}
