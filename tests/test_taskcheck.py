@@ -34,7 +34,14 @@ def _variant(tmp_path, name: str, react: str) -> str:
 def test_the_shipped_tasks_are_not_in_conflict(shipped, capsys):
     assert shipped.ok
     assert not shipped.conflicts and not shipped.unteachable and not shipped.unseen
-    assert not shipped.not_held  # the abstract world holds every staged scene as asked
+    # the abstract world holds every staged scene as asked, but for a ball lying where the
+    # other one is held (at POS1 or POS6): knocked away, as on the simulated iCub
+    assert shipped.not_held
+    for st in shipped.not_held:
+        held = st.scene.holding
+        assert held and st.scene.arm in ("POS1", "POS6")
+        assert dict(st.scene.balls)[tc.other(held)] == st.scene.arm
+        assert st.seen.balls[tc.other(held)].where == "elsewhere"
     assert all(p.told_apart and p.differ > 0 for p in shipped.pairs)
     kinds = {p.kind for p in shipped.pairs}
     assert kinds == {"within", "across"}
