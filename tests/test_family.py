@@ -28,6 +28,9 @@ from aara.tutor.taskfile import (
 from aara.world.abstract import AbstractTabletop
 from aara.world.base import TutorAction
 
+#: The tasks that ship as examples, not in the family (tasks/examples/*.toml).
+EXAMPLES_DIR = FAMILY_DIR.with_name("examples")
+
 
 # --------------------------------------------------------------------------- the family
 def test_the_family_loads_and_passes_validation() -> None:
@@ -42,9 +45,24 @@ def test_the_family_loads_and_passes_validation() -> None:
         assert trigger and len(trigger) > 20, name  # each file says its trigger in a line
     # the family's own tasks are selectable by name, beside files and the shipped ones
     assert load_task("green-to-POS6").start == {"green": "POS1", "blue": None}
-    assert list(load_tasks("E1,blue-POS6-to-ramp")) == ["E1", "blue-POS6-to-ramp"]
+    assert list(load_tasks("E1,blue-to-POS6")) == ["E1", "blue-to-POS6"]
     with pytest.raises(TaskFileError, match="no such task"):
         load_task("green-to-POS9")
+
+
+def test_the_tasks_starting_at_pos6_are_examples_not_in_the_family() -> None:
+    # unteachable on the simulated iCub (a ball lying at POS6 is seen only with the arm at
+    # POS1): they ship as files in tasks/examples/, loadable by path, not by name
+    paths = sorted(EXAMPLES_DIR.glob("*.toml"))
+    names = [p.stem for p in paths]
+    assert names == ["blue-POS6-to-ramp", "green-POS6-to-POS1", "green-POS6-to-ramp"]
+    assert not set(names) & set(FAMILY)
+    tables = load_tasks(",".join(str(p) for p in paths))
+    assert [t.start[t.env.split("-")[0]] for t in tables.values()] == ["POS6"] * 3
+    for p in paths:
+        assert "unteachable on the simulated iCub" in p.read_text(encoding="utf-8")
+    with pytest.raises(TaskFileError, match="no such task"):
+        load_task("blue-POS6-to-ramp")
 
 
 def test_a_task_may_not_be_named_family(tmp_path: Path) -> None:
@@ -151,8 +169,42 @@ def test_the_family_table_comes_from_the_check(capsys) -> None:
     assert out[0].startswith("| task | trigger | reactions | in conflict with")
     rows = {line.split(" | ")[0].strip("| "): line for line in out[2:]}
     assert list(rows) == list(FAMILY)
-    assert rows["blue-to-ramp-beside-green"].endswith("| blue-POS5-to-POS6 |")
+    assert rows["blue-to-ramp-beside-green"].endswith(
+        "| blue-POS5-to-POS1, blue-POS5-to-POS6, blue-to-POS6 |"
+    )
+    # the context (the blue ball on the ramp) keeps it from E1 and green-to-POS6
+    assert rows["green-to-POS6-beside-blue"].endswith("| E3, green-given-to-ramp, wait-for-green |")
     assert trigger_of("green-to-POS6") in rows["green-to-POS6"]
+
+
+def _every_situation_staged_and_seen(report: tc.Report, tables: dict) -> None:
+    """No unseen state, nothing unteachable, and every situation that wants a reaction
+    of some unit has staged states (so the first two are not vacuous)."""
+    assert not report.unseen, [s.label for s in report.unseen]
+    assert not report.unteachable, [str(p) for p in report.unteachable]
+    staged = {(s.task, s.situation) for s in report.states if s.wants != (None, None)}
+    for name, table in tables.items():
+        judged = [row.name for row in table.rows if row.phase is not None and row.react]
+        assert judged, name
+        for row in judged:
+            assert (name, f"{name}: {row}") in staged, (name, row)
+    # and the designed conflicts are found
+    by_task = tc.conflicts_by_task(report)
+    assert "green-to-POS6" in by_task["E1"] and "blue-POS5-to-POS1" in by_task["E2"]
+    assert "green-to-POS6-beside-blue" in by_task["E3"]
+    assert "E1" not in by_task["green-to-POS6-beside-blue"]
+    assert "green-to-POS6" not in by_task["green-to-POS6-beside-blue"]
+
+
+def test_every_situation_of_the_family_is_seen_abstract() -> None:
+    tables = load_tasks("family")
+    _every_situation_staged_and_seen(tc.check_tasks(tables, world="abstract"), tables)
+
+
+@pytest.mark.slow
+def test_every_situation_of_the_family_is_seen_mujoco() -> None:
+    tables = load_tasks("family")
+    _every_situation_staged_and_seen(tc.check_tasks(tables, world="mujoco"), tables)
 
 
 @pytest.mark.slow
