@@ -143,6 +143,26 @@ def test_put_down_at_pos1_and_pos6_and_picked_up_again_mujoco() -> None:
         world.close()
 
 
+def test_a_person_puts_a_ball_at_pos6_in_aara_teach(tmp_path: Path) -> None:
+    pytest.importorskip("fastapi")
+    from aara.teach import CommandError, TeachSession
+    from aara.teach.commands import PUT_PLACES
+
+    assert PUT_PLACES == ("POS1", "POS3", "POS6", "hand")
+    import aara.teach
+
+    html = (Path(aara.teach.__file__).parent / "static" / "index.html").read_text("utf-8")
+    for ball in ("green", "blue"):
+        assert f'id="btn-put-{ball}-POS6"' in html
+    with TeachSession(tmp_path / "run", world=AbstractTabletop) as session:
+        session.paused = True
+        session.execute({"cmd": "put", "ball": "green", "where": "POS6"})
+        assert session.state()["scene"]["balls"]["green"]["where"] == "POS6"
+        with pytest.raises(CommandError, match="POS6 is taken by the green ball"):
+            session.execute({"cmd": "put", "ball": "blue", "where": "POS6"})
+        assert session.state()["scene"]["balls"]["blue"]["where"] != "POS6"
+
+
 # --------------------------------------------------------------------------- the check
 def test_a_pair_designed_to_conflict_is_found_and_a_compatible_one_is_not() -> None:
     # green-to-POS6 wants the held green ball taken to POS6, E1 to the ramp: same view

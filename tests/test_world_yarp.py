@@ -251,6 +251,16 @@ def test_motions_use_position_control_at_the_configured_speeds() -> None:
     assert board.calls[-2:] == [("stop",), ("close",)]
 
 
+def test_a_person_is_asked_to_put_a_ball_at_pos6_and_never_at_pos2() -> None:
+    # the task family's places (aara.world.base.PUT_PLACES): POS6 as well
+    with _world() as world:
+        world.reset(layout={"green": "POS6", "blue": "POS3"})
+        assert world.by_hand == ["put the green ball at POS6", "put the blue ball at POS3"]
+        with pytest.raises(ValueError, match=r"the green ball can start at one of .* not 'POS2'"):
+            world.reset(layout={"green": "POS2", "blue": None})
+        assert world.by_hand == ["put the green ball at POS6", "put the blue ball at POS3"]
+
+
 def test_a_dry_run_only_reads() -> None:
     board = ScriptedBoard()
     asked: list[str] = []

@@ -29,7 +29,7 @@ STEP_RATE = 10.0
 #: The speed factors allowed (besides ``"max"``, as fast as possible).
 MIN_SPEED, MAX_SPEED = 0.25, 20.0
 #: Where the tutor can put a ball ("hand": into the open hand at POS5).
-PUT_PLACES = ("POS1", "POS3", "hand")
+PUT_PLACES = ("POS1", "POS3", "POS6", "hand")
 #: Time-steps of each unit's state and lability kept for the page's sparklines.
 HISTORY = 120
 #: NPs listed in the state.
@@ -223,7 +223,7 @@ def parse_command(msg: Any) -> Command:
     The commands (JSON objects; an optional ``"id"`` is echoed in the reply)::
 
         {"cmd": "np", "unit": "arm" | "hand", "value": "good" | "bad"}
-        {"cmd": "put", "ball": "green" | "blue", "where": "POS1" | "POS3" | "hand"}
+        {"cmd": "put", "ball": "green" | "blue", "where": "POS1" | "POS3" | "POS6" | "hand"}
         {"cmd": "remove", "ball": "green" | "blue"}
         {"cmd": "reset"}  or  {"cmd": "reset", "env": "E2"}
         {"cmd": "pause"}, {"cmd": "resume"}, {"cmd": "step"} (or "n": 1..1000)

@@ -377,7 +377,7 @@ class TeachSession:
         scene = self._scene
         other = next(b for b in BALLS if b != ball)
         other_where = scene.balls[other].where
-        if where in ("POS1", "POS3") and other_where == where:
+        if where in ("POS1", "POS3", "POS6") and other_where == where:
             raise CommandError(f"{where} is taken by the {other} ball")
         if where == "hand" and not scene.hand_ready_for_ball:
             empty = scene.hand.holding is None and other_where != "POS5"

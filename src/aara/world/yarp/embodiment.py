@@ -49,6 +49,7 @@ from aara.world.base import (
     BALLS,
     DT,
     HAND_STATES,
+    PUT_PLACES,
     UNKNOWN,
     ArmState,
     BallState,
@@ -196,8 +197,10 @@ class YarpTabletop(Embodiment):
         for name, where in (layout or {}).items():
             if name not in BALLS:
                 raise ValueError(f"unknown ball {name!r}; expected one of {BALLS}")
-            if where is not None and where not in ("POS1", "POS3", "hand"):
-                raise ValueError(f"the {name} ball can start at 'POS1', 'POS3', 'hand' or None")
+            if where is not None and where not in PUT_PLACES:
+                raise ValueError(
+                    f"the {name} ball can start at one of {PUT_PLACES} or None, not {where!r}"
+                )
         self.by_hand = [_say(name, (layout or {}).get(name)) for name in BALLS]
         self.arm_target, self.hand_target = "POS5", "open"
         self._send("arm", "POS5")
