@@ -10,11 +10,16 @@ Timing rules (robot time; :class:`TutorTiming`):
 * **Judging a reaction as it starts.** The moment a unit starts a reaction that is wrong
   in the situation *as it was when the reaction started*, it gets −0.5 (a hand opening
   mid-carry is punished as it opens, while the ball is still held).
-* **Reward.** A unit corrected in this occurrence of the situation that then *starts*
-  the appropriate reaction gets +0.5, once, at once (the right reaction often ends the
-  situation, so a reward that waits for settling is never given). A reward earned within
-  the refractory time of the correction is given when that time ends, if the unit still
-  shows the right reaction (a learner that reacts on the next time-step is rewarded too).
+* **Reward** (:class:`~aara.tutor.policy.RewardPolicy`; the default preset,
+  ``at-start``, is described here). A unit corrected in this occurrence of the situation
+  that then *starts* the appropriate reaction gets +0.5, once, at once (the right
+  reaction often ends the situation, so a reward that waits for settling is never
+  given); with ``reward_when="arrived"`` it gets it once it has reached the reaction, or
+  when the situation ends first. A reward earned within the refractory time of the
+  correction is given when that time ends, if the unit still shows the right reaction (a
+  learner that reacts on the next time-step is rewarded too); ``in_refractory="drop"``
+  drops it. ``rewarded`` names the units that may be rewarded after a correction, and
+  ``unprompted`` allows a reward of a unit already right at a trial's start.
 * **Flailing.** A unit that changes its reaction ``flail_changes`` times within
   ``flail_window`` without settling, unprompted (no NP to it meanwhile), and is now on a
   wrong reaction, gets −0.5.
@@ -36,11 +41,15 @@ from types import MappingProxyType
 from typing import Any
 
 from aara.tutor.base import NP_MAGNITUDE, Feedback, Tutor
+from aara.tutor.policy import DEFAULT_PRESET, RewardPolicy, TutorPreset, tutor_preset
 from aara.tutor.situations import TABLES, Situation
 from aara.tutor.table import Table
 from aara.world.base import DT, UNITS, SceneState, TutorAction
 
 REWARD = "reward: started the right reaction"
+ARRIVED = "reward: reached the right reaction"
+ENDED = "reward: the situation ended on the right reaction"
+UNPROMPTED = "reward: already right at the trial's start"
 
 
 @dataclass(frozen=True)
@@ -95,6 +104,9 @@ class ScriptedTutor(Tutor):
     tables : mapping, optional
         ``{env: Table}``: the tasks it can teach, by name (default: the shipped E1, E2,
         E3, :data:`aara.tutor.situations.TABLES`).
+    preset : str or TutorPreset, optional
+        Its reward policy, by name of :data:`aara.tutor.policy.TUTOR_PRESETS` (default
+        :data:`~aara.tutor.policy.DEFAULT_PRESET`).
 
     Attributes
     ----------
@@ -112,8 +124,13 @@ class ScriptedTutor(Tutor):
         timing: TutorTiming | None = None,
         magnitude: float = NP_MAGNITUDE,
         tables: Mapping[str, Table] | None = None,
+        preset: str | TutorPreset = DEFAULT_PRESET,
     ) -> None:
         self.timing = timing or TutorTiming()
+        if not isinstance(preset, TutorPreset):
+            preset = tutor_preset(preset)
+        self.preset: TutorPreset = preset
+        self.policy: RewardPolicy = preset.policy
         if not magnitude > 0:
             raise ValueError(f"magnitude must be > 0, got {magnitude!r}")
         self.magnitude = float(magnitude)
@@ -126,6 +143,7 @@ class ScriptedTutor(Tutor):
         self.tables: Mapping[str, Table] = MappingProxyType(dict(tables))
         self.env: str | None = None
         self._t = 0
+        self._visited: set[str] = set()
 
     # ------------------------------------------------------------------ visits
     def begin_visit(self, env: str, scene: SceneState) -> list[TutorAction]:
@@ -139,9 +157,12 @@ class ScriptedTutor(Tutor):
         self._last_np = {u: -(10**9) for u in UNITS}
         self._corrected = {u: False for u in UNITS}
         self._owed: dict[str, tuple[str, Situation]] = {}
+        self._earned: dict[str, tuple[str, Situation]] = {}
         self._silenced: dict[str, str] = {}
         self._changes = {u: deque() for u in UNITS}
         self._trial = 0
+        self._first_visit = env not in self._visited
+        self._visited.add(env)
         self._new_trial()
         return layout_actions(scene, self._start_layout(env))
 
@@ -152,6 +173,11 @@ class ScriptedTutor(Tutor):
         self._phase = -1
         self._progress_t = self._t
         self._trial_ended = False
+        unprompted = self.policy.unprompted
+        due = unprompted == "every-trial" or (
+            unprompted == "first-visit" and self._first_visit and self._trial == 1
+        )
+        self._unprompted_due = set(UNITS) if due else set()
 
     # ------------------------------------------------------------------ watching
     def watch(self, scene: SceneState) -> Feedback:
@@ -167,6 +193,8 @@ class ScriptedTutor(Tutor):
             self._phase, self._progress_t = sit.phase, t
         self._pay_owed(fb, scene)
         self._judge_started(fb, scene, sit)
+        self._pay_earned(fb, scene, sit)
+        self._reward_unprompted(fb, scene, sit)
         self._judge_flailing(fb, scene, sit)
         self._judge_settled(fb, scene, sit)
         if self._trials_and_balls(fb, scene, sit):
@@ -197,13 +225,55 @@ class ScriptedTutor(Tutor):
             if want is None:
                 continue
             if started == want:
-                if self._corrected[unit]:
-                    if self._in_refractory(unit):
-                        self._owed[unit] = (want, context)
+                if self._corrected[unit] and unit in self.policy.rewarded:
+                    if self.policy.reward_when == "arrived":
+                        self._earned[unit] = (want, context)
                     else:
-                        self._np(fb, unit, +1, REWARD, context, scene)
+                        self._reward(fb, unit, want, REWARD, context, scene)
             else:
                 self._np(fb, unit, -1, "started a wrong reaction", context, scene)
+
+    def _reward(
+        self, fb: Feedback, unit: str, want: str, reason: str, context: Situation, scene: SceneState
+    ) -> None:
+        """A reward due now: given, or within the refractory time owed or dropped
+        (``policy.in_refractory``)."""
+        if self._in_refractory(unit):
+            if self.policy.in_refractory == "pay":
+                self._owed[unit] = (want, context)
+        else:
+            self._np(fb, unit, +1, reason, context, scene)
+
+    def _pay_earned(self, fb: Feedback, scene: SceneState, sit: Situation) -> None:
+        """``reward_when="arrived"``: a reward earned by starting the right reaction, due
+        once the unit has reached it, or when the situation it was earned in ends; dropped
+        if the unit gives the reaction up first."""
+        for unit, (want, context) in list(self._earned.items()):
+            if scene.target(unit) != want:
+                del self._earned[unit]
+            elif scene.settled(unit):
+                del self._earned[unit]
+                self._reward(fb, unit, want, ARRIVED, context, scene)
+            elif sit.name != context.name:
+                del self._earned[unit]
+                self._reward(fb, unit, want, ENDED, context, scene)
+
+    def _reward_unprompted(self, fb: Feedback, scene: SceneState, sit: Situation) -> None:
+        """``policy.unprompted``: a unit settled on the right reaction in the trial's first
+        phase, uncorrected, rewarded once (the paper's time-step 8)."""
+        if not self._unprompted_due:
+            return
+        if sit.phase != 0:
+            if sit.phase > 0:
+                self._unprompted_due.clear()  # the trial's start is over
+            return
+        for unit in sorted(self._unprompted_due):
+            want = sit.appropriate(unit)
+            if self._last_np[unit] >= self._trial_start:
+                self._unprompted_due.discard(unit)  # judged already in this trial
+            elif want is not None and scene.target(unit) == want and scene.settled(unit):
+                self._unprompted_due.discard(unit)
+                self._np(fb, unit, +1, UNPROMPTED, sit, scene)
 
     def _pay_owed(self, fb: Feedback, scene: SceneState) -> None:
         """Rewards earned during the refractory time, given when it ends if the unit still
