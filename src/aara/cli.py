@@ -116,11 +116,65 @@ def _visit_list(text: str) -> str:
     return text
 
 
+class HelpLines(argparse.HelpFormatter):
+    """argparse's help, except that an option's help with line breaks keeps them (the
+    tutor presets, one a line)."""
+
+    def _split_lines(self, text: str, width: int) -> list[str]:
+        if "\n" not in text:
+            return super()._split_lines(text, width)
+        out: list[str] = []
+        for line in text.splitlines():
+            out.extend(super()._split_lines(line, width))
+        return out
+
+
+def tutor_preset_arg(text: str) -> str:
+    """``--tutor``: a name of aara.tutor.policy.TUTOR_PRESETS."""
+    from aara.tutor.policy import tutor_preset
+
+    try:
+        return tutor_preset(text).name
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _tutor_list(text: str) -> list[str]:
+    """``--tutors``: names of aara.tutor.policy.TUTOR_PRESETS, comma-separated, each once."""
+    from aara.experiment.compare import parse_tutors
+
+    try:
+        return parse_tutors(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def tutor_help(lead: str) -> str:
+    from aara.tutor.policy import DEFAULT_PRESET, TUTOR_PRESETS
+
+    lines = [f"  {p.name}: {p.summary}" for p in TUTOR_PRESETS.values()]
+    return "\n".join([f"{lead} (default {DEFAULT_PRESET}; docs/design.md §4):", *lines])
+
+
+def _tutor_arg(p: argparse.ArgumentParser) -> None:
+    """``--tutor`` (``aara demo``, ``run``, ``compare``)."""
+    from aara.tutor.policy import DEFAULT_PRESET
+
+    p.add_argument(
+        "--tutor",
+        type=tutor_preset_arg,
+        default=DEFAULT_PRESET,
+        metavar="PRESET",
+        help=tutor_help("the scripted tutor's reward preset"),
+    )
+
+
 def _paper_args(p: argparse.ArgumentParser) -> None:
     """The options of one experiment (``aara demo`` and ``run``)."""
     from aara.learners.registry import NAMES
 
     _protocol_args(p, tasks=True)
+    _tutor_arg(p)
     p.add_argument(
         "--learner",
         choices=NAMES,
@@ -208,6 +262,7 @@ def _build_kwargs(args: argparse.Namespace) -> dict:
         "params": Params(rule=rule or AARA_LEARNERS[learner]) if learner in AARA_LEARNERS else None,
         "protocol": protocol,
         "max_steps": args.max_steps,
+        "tutor": args.tutor,
     }
 
 
@@ -219,6 +274,7 @@ def _error(exc: BaseException | str) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from aara.experiment.records import RunExistsError, RunFolderError, check_run_folder
     from aara.experiment.run import run_experiment
+    from aara.tutor.policy import DEFAULT_PRESET
 
     kwargs = _build_kwargs(args)
     out = args.out if args.out else _fresh(Path(f"runs/demo-seed{args.seed}"))
@@ -229,6 +285,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     except (RunFolderError, OSError) as exc:
         return _error(exc)
     who = "" if kwargs["learner"] == "aara" else f", learner {kwargs['learner']}"
+    if kwargs["tutor"] != DEFAULT_PRESET:
+        who += f", tutor {kwargs['tutor']}"
     print(f"Re-running the paper's experiment on the {args.world} world, seed {args.seed}{who}")
     print(f"  run folder: {out}")
     try:
@@ -317,17 +375,25 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from aara.experiment.aggregate import _comparable
-    from aara.experiment.compare import compare, format_compare, max_steps_for, plan_compare
+    from aara.experiment.compare import (
+        axes_of,
+        compare,
+        configurations,
+        format_compare,
+        max_steps_for,
+        plan_compare,
+        shared_settings,
+    )
     from aara.experiment.records import RunFolderError
-    from aara.experiment.run import settings
 
     protocol = _protocol(args)
     learners, seeds, out = args.learners, args.seeds, args.out
+    tutors = args.tutors if args.tutors is not None else [args.tutor]
     run_kwargs = {"world": args.world, "protocol": protocol, "max_steps": max_steps_for(protocol)}
-    shared = {n: _comparable(settings(learner=n, **run_kwargs)) for n in learners}
+    configs = configurations(learners, tutors)
+    shared = shared_settings(configs, axes_of(configs), **run_kwargs)
     try:  # refuse before anything is touched
-        plan_compare(out, learners, seeds, shared, resume=args.resume, overwrite=args.overwrite)
+        plan_compare(out, list(shared), seeds, shared, resume=args.resume, overwrite=args.overwrite)
     except (RunFolderError, OSError) as exc:
         return _error(exc)
     argv = getattr(args, "argv", None)
@@ -342,6 +408,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             resume=args.resume,
             overwrite=args.overwrite,
             command=["aara", *argv] if argv is not None else list(sys.argv),
+            tutors=tutors,
         )
     except (RunFolderError, OSError) as exc:
         return _error(exc)
@@ -438,6 +505,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="The whole protocol (E1 E2 E1 E2 E3 E1 E2 E3, then E4) with "
         "the scripted tutor, on the simulated iCub, with a progress bar; then "
         "the visits beside the paper's figures and Figure 5.",
+        formatter_class=HelpLines,
     )
     p.add_argument(
         "--seed",
@@ -461,6 +529,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run the experiment for several seeds in parallel "
         "processes (each in OUT/seed-N), then print the median, min and max of "
         "each figure against the paper's.",
+        formatter_class=HelpLines,
     )
     p.add_argument(
         "--seeds",
@@ -505,7 +574,9 @@ def build_parser() -> argparse.ArgumentParser:
         "goes on; each run's cap on time-steps is set from the protocol, so a learner that "
         "never learns ends too). Then OUT/compare.parquet (a row per learner, seed and "
         "visit), OUT/compare.json (per learner: median and min-max over seeds) and "
-        "OUT/compare.png (NPs per visit), and the table on stdout.",
+        "OUT/compare.png (NPs per visit), and the table on stdout. With --tutors, every "
+        "learner is taught by every tutor preset (runs in OUT/<learner>/<tutor>/seed<N>).",
+        formatter_class=HelpLines,
     )
     p.add_argument(
         "--learners",
@@ -545,6 +616,15 @@ def build_parser() -> argparse.ArgumentParser:
         "others again from scratch, and rewrite the table, aggregate and figure",
     )
     _protocol_args(p)
+    _tutor_arg(p)
+    p.add_argument(
+        "--tutors",
+        type=_tutor_list,
+        default=None,
+        metavar="PRESET,...",
+        help="tutor presets to compare, comma-separated, each once: every learner is "
+        "taught by each (default: --tutor's alone)",
+    )
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("plot", help="redraw Figure 5 from a run folder")

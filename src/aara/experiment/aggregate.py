@@ -52,7 +52,16 @@ from aara.experiment.records.reader import (
 )
 
 #: The arguments of :func:`~aara.experiment.run.settings` among ``run_seeds``' kwargs.
-SETTINGS = ("world", "params", "timing", "protocol", "max_steps", "learner", "learner_params")
+SETTINGS = (
+    "world",
+    "params",
+    "timing",
+    "protocol",
+    "max_steps",
+    "learner",
+    "learner_params",
+    "tutor",
+)
 
 
 def _shipped_tasks_of(config: dict[str, Any]) -> Any:
@@ -70,6 +79,22 @@ def _shipped_tasks_of(config: dict[str, Any]) -> Any:
 #: What a ``config.json`` that lacks a setting held (records made before it existed); a
 #: callable gives it from the rest of the record.
 RECORDED_DEFAULTS: dict[str, Any] = {"learner": "aara", "tasks": _shipped_tasks_of}
+
+
+def _tutor_of(tutor: Any) -> Any:
+    """A recorded ``"tutor"`` whose ``"preset"`` and ``"policy"`` are missing (records
+    made before tutor presets): it ran the default preset, ``at-start``."""
+    from aara.tutor.policy import DEFAULT_PRESET, tutor_preset
+
+    if isinstance(tutor, dict) and tutor.get("kind") == "scripted" and "preset" not in tutor:
+        preset = tutor_preset(DEFAULT_PRESET).record()
+        return _comparable({"kind": "scripted", **preset, **tutor})
+    return tutor
+
+
+#: What a recorded setting that lacks a part held (records made before the part
+#: existed): a callable of the recorded value.
+RECORDED_PARTS: dict[str, Callable[[Any], Any]] = {"tutor": _tutor_of}
 
 #: The figures compared across seeds, as (key in summary["totals"], label).
 METRICS = (
@@ -288,7 +313,8 @@ def plan_runs(
 
 def _recorded(config: dict[str, Any], key: str) -> Any:
     if key in config:
-        return config[key]
+        fill = RECORDED_PARTS.get(key)
+        return fill(config[key]) if fill else config[key]
     default = RECORDED_DEFAULTS.get(key)
     return default(config) if callable(default) else default
 

@@ -2,19 +2,28 @@
 
 Every learner of :data:`aara.learners.registry.NAMES` is taught by the same scripted tutor
 through the same protocol, on the same world and perception, for each seed: one run
-folder per learner and seed. A visit not learned within its trial cap is recorded as not
-learned and the protocol goes on; a learner that never learns still ends, because every
-run's cap on time-steps (:func:`max_steps_for`) is larger than any protocol the tutor can
-make of it.
+folder per learner and seed. The tutor's reward preset
+(:data:`aara.tutor.policy.TUTOR_PRESETS`) can be a second axis (``tutors``): then every
+learner is taught by every preset, and a *configuration* (:class:`Configuration`:
+learner, preset) is what each line compares. A visit not learned within its trial cap is
+recorded as not learned and the protocol goes on; a learner that never learns still
+ends, because every run's cap on time-steps (:func:`max_steps_for`) is larger than any
+protocol the tutor can make of it.
 
 The folder of a comparison::
 
     OUT/
       <learner>/seed<N>/   one run folder per learner and seed (aara.experiment.records)
-      compare.parquet      a row per learner x seed x visit (:data:`COLUMNS`)
-      compare.json         per learner: medians with min-max over seeds; the command
-      compare.png          NPs per visit, one line per learner (median, interquartile band)
+      <learner>/<tutor>/seed<N>/   instead, when more than one tutor preset is compared
+      compare.parquet      a row per learner x tutor x seed x visit (:data:`COLUMNS`)
+      compare.json         per configuration: medians with min-max over seeds; the command
+      compare.png          NPs per visit, one line per configuration (median, quartiles)
       writer.lock          held while ``aara compare`` works on it
+
+A configuration's *label* is its folder under ``OUT`` (``aara``, or ``aara/paper`` when the
+presets vary): the key of ``compare.json``'s ``"learners"`` and the figure's legend. An
+axis that takes a single value stays out of the folders and labels, so a comparison of
+learners alone keeps its layout and resumes as before.
 
 ``compare.parquet`` holds no wall time: the same seeds give the same table. The runs are
 made in spawned processes (:func:`aara.experiment.aggregate.run_in_processes`).
@@ -27,9 +36,9 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -53,16 +62,20 @@ from aara.experiment.records.folders import (
     remove_run,
 )
 from aara.learners.registry import NAMES
+from aara.tutor.policy import DEFAULT_PRESET, TUTOR_PRESETS
 from aara.tutor.scripted import TutorTiming
 from aara.tutor.situations import ENVIRONMENTS, PHASES
 
 __all__ = [
+    "AXES",
     "COLUMNS",
+    "Configuration",
     "compare",
     "compare_figure",
     "format_compare",
     "max_steps_for",
     "parse_learners",
+    "parse_tutors",
     "plan_compare",
     "visit_table",
 ]
@@ -72,6 +85,7 @@ COMPARE_FILES = frozenset({"compare.parquet", "compare.json", "compare.png", LOC
 #: The columns of ``compare.parquet``, one row per learner x seed x visit of the protocol.
 COLUMNS = (
     "learner",  # the learner's name
+    "tutor",  # the tutor's reward preset (aara.tutor.policy.TUTOR_PRESETS)
     "seed",
     "visit",  # 1 = the protocol's first visit
     "env",
@@ -100,6 +114,41 @@ FIGURES = (
 _SEED_DIR = re.compile(r"seed(0|[1-9][0-9]*)")
 
 
+class Configuration(NamedTuple):
+    """What one line of a comparison teaches: a learner, taught by a tutor preset.
+
+    A further axis (a scene variant, say) is a further field here, with its names in
+    :data:`AXES`; :func:`configurations`, :func:`axes_of` and :meth:`label` follow.
+    """
+
+    learner: str
+    tutor: str = DEFAULT_PRESET
+
+    def label(self, axes: Sequence[str]) -> str:
+        """The configuration's name and folder under a comparison's ``OUT``: its values
+        on ``axes`` (the axes that vary), joined by ``/``; e.g. ``aara/paper``."""
+        return "/".join(getattr(self, a) for a in axes)
+
+
+#: The axes of a comparison, in the order of their folders, each with its names.
+AXES: dict[str, tuple[str, ...]] = {"learner": NAMES, "tutor": tuple(TUTOR_PRESETS)}
+
+
+def configurations(learners: Sequence[str], tutors: Sequence[str]) -> list[Configuration]:
+    """Every learner with every tutor preset, learners first."""
+    return [Configuration(n, t) for n in learners for t in tutors]
+
+
+def axes_of(configs: Sequence[Configuration]) -> tuple[str, ...]:
+    """The axes that name a comparison's folders and lines: the learner always, any other
+    axis only when it takes more than one value."""
+    return tuple(
+        a
+        for i, a in enumerate(AXES)
+        if i == 0 or len({c[i] for c in configs}) > 1  # fields are in the order of AXES
+    )
+
+
 # --------------------------------------------------------------------------- options
 def parse_learners(text: str) -> list[str]:
     """``"aara,tamer"`` → ``["aara", "tamer"]``: names of :data:`NAMES`, each once.
@@ -118,6 +167,29 @@ def parse_learners(text: str) -> list[str]:
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise ValueError(f"learner {twice[0]!r} is named twice")
+    return names
+
+
+def parse_tutors(text: str) -> list[str]:
+    """``"at-start,paper"`` → ``["at-start", "paper"]``: names of
+    :data:`~aara.tutor.policy.TUTOR_PRESETS`, each once.
+
+    Raises
+    ------
+    ValueError
+        An empty list, an unknown name (the message lists the presets), or a name twice.
+    """
+    names = [n.strip() for n in text.split(",")]
+    if not text.strip() or any(not n for n in names):
+        raise ValueError(f"expected tutor presets like at-start,paper, got {text!r}")
+    unknown = [n for n in names if n not in TUTOR_PRESETS]
+    if unknown:
+        raise ValueError(
+            f"unknown tutor preset {unknown[0]!r}; presets are {', '.join(TUTOR_PRESETS)}"
+        )
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"tutor preset {twice[0]!r} is named twice")
     return names
 
 
@@ -143,24 +215,44 @@ MAX_STEPS_RULE = (
 
 
 # --------------------------------------------------------------------------- folders
-def run_folder(out: Path, learner: str, seed: int) -> Path:
-    """``out/<learner>/seed<N>``."""
-    return Path(out) / learner / f"seed{seed}"
+def run_folder(out: Path, label: str, seed: int) -> Path:
+    """``out/<label>/seed<N>`` (a label: ``aara``, or ``aara/paper``;
+    :meth:`Configuration.label`)."""
+    return Path(out) / label / f"seed{seed}"
+
+
+def _walk(
+    folder: Path,
+    label: str,
+    axes: Sequence[str],
+    runs: dict[tuple[str, int], Path],
+    foreign: list[str],
+) -> None:
+    """The runs under a configuration's folder ``folder`` (its label so far, ``label``):
+    ``seed<N>`` folders, and the folders of the further ``axes``' values, in order."""
+    for sub in sorted(folder.iterdir()):
+        name = f"{label}/{sub.name}"
+        is_dir = sub.is_dir() and not sub.is_symlink()
+        m = _SEED_DIR.fullmatch(sub.name)
+        if m and is_dir:
+            runs[(label, int(m.group(1)))] = sub
+            foreign.extend(f"{name}/{x}" for x in foreign_entries(sub))
+            continue
+        later = [i for i, a in enumerate(axes) if sub.name in AXES[a]]
+        if later and is_dir:
+            _walk(sub, name, axes[later[0] + 1 :], runs, foreign)
+        else:
+            foreign.append(name + ("/" if sub.is_dir() else ""))
 
 
 def _entries(out: Path) -> tuple[dict[tuple[str, int], Path], list[str]]:
-    """The run folders of a comparison's folder, and every entry that does not belong."""
+    """The run folders of a comparison's folder by (label, seed), in either layout, and
+    every entry that does not belong."""
     runs: dict[tuple[str, int], Path] = {}
     foreign: list[str] = []
     for entry in sorted(out.iterdir()):
         if entry.name in NAMES and entry.is_dir() and not entry.is_symlink():
-            for sub in sorted(entry.iterdir()):
-                m = _SEED_DIR.fullmatch(sub.name)
-                if m and sub.is_dir() and not sub.is_symlink():
-                    runs[(entry.name, int(m.group(1)))] = sub
-                    foreign.extend(f"{entry.name}/{sub.name}/{x}" for x in foreign_entries(sub))
-                else:
-                    foreign.append(f"{entry.name}/{sub.name}" + ("/" if sub.is_dir() else ""))
+            _walk(entry, entry.name, tuple(AXES)[1:], runs, foreign)
         elif not (
             (entry.name in COMPARE_FILES or _is_temp(entry.name))
             and entry.is_file()
@@ -172,15 +264,17 @@ def _entries(out: Path) -> tuple[dict[tuple[str, int], Path], list[str]]:
 
 def plan_compare(
     out: str | Path,
-    learners: Sequence[str],
+    labels: Sequence[str],
     seeds: Sequence[int],
     shared: dict[str, dict[str, Any]],
     resume: bool = False,
     overwrite: bool = False,
 ) -> tuple[list[tuple[str, int]], list[tuple[str, int]]]:
     """Check, without touching anything, that the comparison can be made in ``out``;
-    returns the (learner, seed) runs to make and those kept (``resume``: finished with
-    the same settings, ``shared[learner]``; ``overwrite``: none kept, all made again).
+    returns the (label, seed) runs to make and those kept (``resume``: finished with
+    the same settings, ``shared[label]``; ``overwrite``: none kept, all made again).
+    ``labels`` are the configurations' (:meth:`Configuration.label`; learners' names
+    when only learners are compared).
 
     Raises
     ------
@@ -200,7 +294,7 @@ def plan_compare(
         raise ValueError("overwrite and resume exclude each other")
     return plan_runs(
         out,
-        [(name, s) for name in learners for s in seeds],
+        [(name, s) for name in labels for s in seeds],
         _entries,
         lambda key: shared[key[0]],
         folder_kind="a comparison's folder",
@@ -219,8 +313,25 @@ def _clear_comparison(out: Path) -> None:
     clear_runs(out, _entries, COMPARE_FILES, "a comparison's folder")
     for name in NAMES:
         sub = out / name
-        if sub.is_dir() and not any(sub.iterdir()):
-            sub.rmdir()
+        if sub.is_dir():
+            for inner in sorted(sub.rglob("*"), key=lambda p: -len(p.parts)):
+                if inner.is_dir() and not inner.is_symlink() and not any(inner.iterdir()):
+                    inner.rmdir()  # an emptied folder of a further axis
+            if not any(sub.iterdir()):
+                sub.rmdir()
+
+
+def shared_settings(
+    configs: Sequence[Configuration], axes: Sequence[str], **run_kwargs: Any
+) -> dict[str, dict[str, Any]]:
+    """Each configuration's settings by label (what a kept run must have been made
+    with; :func:`aara.experiment.run.settings`, as read back from JSON)."""
+    from aara.experiment.run import settings
+
+    return {
+        c.label(axes): _comparable(settings(learner=c.learner, tutor=c.tutor, **run_kwargs))
+        for c in configs
+    }
 
 
 # --------------------------------------------------------------------------- running
@@ -236,6 +347,7 @@ def compare(
     command: Sequence[str] | None = None,
     figure: bool = True,
     overwrite: bool = False,
+    tutors: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """Teach every learner with every seed (the paper's protocol by default); write
     ``compare.parquet``, ``compare.json`` and ``compare.png``; return ``compare.json``'s
@@ -264,18 +376,23 @@ def compare(
     overwrite : bool
         Replace a comparison in ``out`` (its runs and files are removed first; anything
         else in ``out`` is refused). Excludes ``resume``.
+    tutors : list of str, optional
+        The scripted tutor's reward presets (:data:`aara.tutor.policy.TUTOR_PRESETS`;
+        default ``["at-start"]``): every learner is taught by each. With more than one,
+        the runs are in ``out/<learner>/<tutor>/seed<N>``.
 
     Raises
     ------
     ValueError
-        Bad learners, seeds, world or ``jobs``.
+        Bad learners, tutor presets, seeds, world or ``jobs``.
     aara.experiment.records.RunFolderError
         ``out`` cannot take the comparison (see :func:`plan_compare`); checked before
         anything is touched.
     """
-    from aara.experiment.run import WORLDS, settings
+    from aara.experiment.run import WORLDS
 
     learners = parse_learners(",".join(learners)) if learners else parse_learners("")
+    tutors = parse_tutors(",".join(tutors)) if tutors is not None else [DEFAULT_PRESET]
     seeds = list(seeds)
     if not seeds or any(
         isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**32 for s in seeds
@@ -290,12 +407,14 @@ def compare(
     protocol = protocol or Protocol.paper()
     max_steps = max_steps_for(protocol)
     run_kwargs = {"world": world, "protocol": protocol, "max_steps": max_steps}
-    shared = {
-        name: _comparable(settings(learner=name, **run_kwargs))  # type: ignore[arg-type]
-        for name in learners
-    }
+    configs = configurations(learners, tutors)
+    axes = axes_of(configs)
+    by_label = {c.label(axes): c for c in configs}
+    shared = shared_settings(configs, axes, **run_kwargs)
     out = Path(out)
-    to_run, kept = plan_compare(out, learners, seeds, shared, resume=resume, overwrite=overwrite)
+    to_run, kept = plan_compare(
+        out, list(by_label), seeds, shared, resume=resume, overwrite=overwrite
+    )
 
     def prepare(folder: Path) -> None:
         if overwrite:
@@ -306,13 +425,15 @@ def compare(
 
     lock = claim_folder(out, overwrite=resume or overwrite, clear=prepare)
     t0 = time.perf_counter()
-    total = len(learners) * len(seeds)
+    total = len(configs) * len(seeds)
     errors: dict[tuple[str, int], BaseException] = {}
     result: dict[str, Any] = {}
+    presets = f" x {len(tutors)} tutor presets" if len(tutors) > 1 else ""
     try:
         echo(
-            f"{total} runs ({len(learners)} learners x {len(seeds)} seeds) on the {world} "
-            f"world, {jobs} at a time -> {out}; each run capped at {max_steps} time-steps"
+            f"{total} runs ({len(learners)} learners{presets} x {len(seeds)} seeds) on the "
+            f"{world} world, {jobs} at a time -> {out}; each run capped at {max_steps} "
+            "time-steps"
         )
         for i, (name, s) in enumerate(kept, 1):
             folder = run_folder(out, name, s)
@@ -347,7 +468,8 @@ def compare(
             (name, s): {
                 "out": run_folder(out, name, s),
                 "seed": s,
-                "learner": name,
+                "learner": by_label[name].learner,
+                "tutor": by_label[name].tutor,
                 "figure": figure,
                 **run_kwargs,
             }
@@ -356,18 +478,20 @@ def compare(
         run_in_processes(tasks, jobs, report, errors)
     finally:
         try:
-            folders = {(n, s): run_folder(out, n, s) for n in learners for s in seeds}
+            folders = {(n, s): run_folder(out, n, s) for n in by_label for s in seeds}
             summaries, failures, incomplete = collect_runs(folders, errors)
-            table = visit_table(summaries, protocol, learners, seeds)
-            result = summarize(table, summaries, learners, seeds, protocol)
+            table = visit_table(summaries, protocol, by_label, seeds)
+            result = summarize(table, summaries, by_label, seeds, protocol)
             result.update(
                 command=list(command) if command is not None else None,
+                axes=list(axes),
+                tutors=list(tutors),
                 world=world,
                 seeds=list(seeds),
                 protocol=protocol.to_dict(),
                 max_steps=max_steps,
                 max_steps_rule=MAX_STEPS_RULE,
-                settings={name: shared[name] for name in learners},
+                settings={name: shared[name] for name in by_label},
                 failures={f"{n} seed {s}": v for (n, s), v in sorted(failures.items())},
                 incomplete={f"{n} seed {s}": v for (n, s), v in sorted(incomplete.items())},
                 wall_time_s=round(time.perf_counter() - t0, 1),
@@ -375,27 +499,35 @@ def compare(
             )
             _write_table(out / "compare.parquet", table)
             write_json_atomic(out / "compare.json", result)
-            compare_figure(table, out / "compare.png", protocol, learners)
+            compare_figure(table, out / "compare.png", protocol, by_label)
         finally:
             lock.release()
     return result
 
 
 # --------------------------------------------------------------------------- the table
+def _by_label(configs: Mapping[str, Configuration] | Sequence[str]) -> dict[str, Configuration]:
+    """``{label: Configuration}``; a list of learners' names: each with the default preset."""
+    if isinstance(configs, Mapping):
+        return dict(configs)
+    return {name: Configuration(name) for name in configs}
+
+
 def visit_table(
     summaries: dict[tuple[str, int], dict[str, Any]],
     protocol: Protocol,
-    learners: Sequence[str],
+    configs: Mapping[str, Configuration] | Sequence[str],
     seeds: Sequence[int],
 ) -> Any:
     """The rows of ``compare.parquet`` (a pandas DataFrame of :data:`COLUMNS`): one per
-    learner x seed x visit of ``protocol``, for the runs that finished (``summaries``),
-    in the order of ``learners``, then seeds, then visits."""
+    configuration x seed x visit of ``protocol``, for the runs that finished
+    (``summaries``, by (label, seed)), in the order of ``configs`` (``{label:
+    Configuration}``, or learners' names), then seeds, then visits."""
     import pandas as pd
 
     counts = ("np_positive", "np_negative", "unteachable", "trials", "trials_reset", "steps")
     rows = []
-    for name in learners:
+    for name, config in _by_label(configs).items():
         for s in seeds:
             summary = summaries.get((name, s))
             if summary is None:
@@ -405,7 +537,8 @@ def visit_table(
             for i, plan in enumerate(protocol.visits):
                 occ = occurrences[plan.env] = occurrences.get(plan.env, 0) + 1
                 row: dict[str, Any] = {
-                    "learner": name,
+                    "learner": config.learner,
+                    "tutor": config.tutor,
                     "seed": s,
                     "visit": i + 1,
                     "env": plan.env,
@@ -455,15 +588,20 @@ def _stats(values: list[float]) -> dict[str, float] | None:
     }
 
 
+def _rows_of(table: Any, config: Configuration) -> Any:
+    return table[(table["learner"] == config.learner) & (table["tutor"] == config.tutor)]
+
+
 def summarize(
     table: Any,
     summaries: dict[tuple[str, int], dict[str, Any]],
-    learners: Sequence[str],
+    configs: Mapping[str, Configuration] | Sequence[str],
     seeds: Sequence[int],
     protocol: Protocol,
 ) -> dict[str, Any]:
-    """``compare.json``'s ``"learners"``: per learner, the median and min-max over its
-    finished runs of each of :data:`FIGURES`, and each seed's values.
+    """``compare.json``'s ``"learners"``: per configuration (by label; a learner's name
+    when only learners are compared), its ``learner`` and ``tutor``, the median and
+    min-max over its finished runs of each of :data:`FIGURES`, and each seed's values.
 
     * ``tasks_learned``: environments whose first visit was learned (of the protocol's);
     * ``visits_learned``: visits learned, of all the protocol's;
@@ -472,13 +610,14 @@ def summarize(
     """
     envs = [e for e in ENVIRONMENTS if any(v.env == e for v in protocol.visits)]
     out: dict[str, Any] = {}
-    for name in learners:
+    for name, config in _by_label(configs).items():
         per_seed: dict[str, dict[str, Any]] = {}
         for s in seeds:
             summary = summaries.get((name, s))
             if summary is None:
                 continue
-            rows = table[(table["learner"] == name) & (table["seed"] == s)]
+            rows = _rows_of(table, config)
+            rows = rows[rows["seed"] == s]
             first = rows[rows["occurrence"] == 1]
             later = rows[rows["occurrence"] > 1]
             per_seed[str(s)] = {
@@ -494,6 +633,8 @@ def summarize(
         for v in per_seed.values():
             statuses[v["status"]] = statuses.get(v["status"], 0) + 1
         out[name] = {
+            "learner": config.learner,
+            "tutor": config.tutor,
             "runs": len(per_seed),
             "statuses": statuses,
             **{key: _stats([v[key] for v in per_seed.values()]) for key, _ in FIGURES},
@@ -511,7 +652,7 @@ def format_compare(result: dict[str, Any]) -> str:
             return f"{v:.0f}"
         return f"{v:.1f}"
 
-    table = [["learner", "runs", *(label for _, label in FIGURES)]]
+    table = [["/".join(result.get("axes", ["learner"])), "runs", *(lb for _, lb in FIGURES)]]
     for name, row in result["learners"].items():
         cells = [name, f"{row['runs']}/{len(seeds)}"]
         for key, _ in FIGURES:
@@ -557,10 +698,11 @@ def compare_figure(
     table: Any,
     path: str | Path | None,
     protocol: Protocol,
-    learners: Sequence[str],
+    learners: Mapping[str, Configuration] | Sequence[str],
     dpi: int = 130,
 ):
-    """NPs per visit (x: the protocol's visits), one line per learner: the median over
+    """NPs per visit (x: the protocol's visits), one line per configuration (``{label:
+    Configuration}``, labelled by it, or learners' names): the median over
     seeds with the interquartile band; the first visits to E1/E2/E3 are marked, the later
     visits shaded. Saved to ``path`` if given; returns the figure."""
     import matplotlib
@@ -594,8 +736,9 @@ def compare_figure(
             ax.axvspan(i - 0.5, i + 0.5, color="#eeeeee", lw=0, zorder=0)
     colours = plt.get_cmap("tab10")
     top = 1.0
-    for j, name in enumerate(learners):
-        rows = table[(table["learner"] == name) & table["reached"]]
+    for j, (name, config) in enumerate(_by_label(learners).items()):
+        rows = _rows_of(table, config)
+        rows = rows[rows["reached"]]
         if rows.empty:
             continue
         med, lo, hi = (np.full(n, np.nan) for _ in range(3))

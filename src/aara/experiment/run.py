@@ -7,7 +7,10 @@ perception, scripted tutor and protocol teach each. ``config.json`` records it a
 ``"learner"`` (its name) and ``"params"`` (its parameters: :class:`aara.Params` for AARA,
 the baseline's own otherwise), and the tasks taught whole as ``"tasks"`` (name -> the task
 file's contents, :func:`aara.tutor.taskfile.table_to_data`; the protocol's
-:attr:`~aara.experiment.protocol.Protocol.tasks`).
+:attr:`~aara.experiment.protocol.Protocol.tasks`). The scripted tutor's reward preset
+(``tutor=``, a name of :data:`aara.tutor.policy.TUTOR_PRESETS`) is recorded in
+``"tutor"`` as ``"preset"`` (its name) and ``"policy"`` (its choices), beside its
+``"timing"``; records made before presets had neither and ran the default, ``at-start``.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from aara.experiment.records import RunWriter, check_run_folder
 from aara.learners.base import Learner
 from aara.learners.registry import NAMES, make_learner
 from aara.model import AARA, Params
+from aara.tutor.policy import DEFAULT_PRESET, tutor_preset
 from aara.tutor.scripted import ScriptedTutor, TutorTiming
 from aara.world.base import UNITS, Embodiment
 
@@ -155,17 +159,20 @@ def settings(
     max_steps: int = 60_000,
     learner: str = "aara",
     learner_params: dict[str, Any] | None = None,
+    tutor: str = DEFAULT_PRESET,
 ) -> dict[str, Any]:
     """What, besides the seed, decides a run's results: the fields of ``config.json`` that
     runs of one experiment share (``aara run --resume`` and ``aara compare --resume``
     check them). A record without ``"learner"`` (made before there was a choice) is AARA's;
-    one without ``"tasks"`` (made before tasks were files) taught the shipped E1, E2, E3.
+    one without ``"tasks"`` (made before tasks were files) taught the shipped E1, E2, E3;
+    one whose ``"tutor"`` has no ``"preset"`` (made before presets) ran ``at-start``.
 
     Raises
     ------
     ValueError
-        See :func:`resolve_learner`.
+        See :func:`resolve_learner`; an unknown ``tutor`` preset.
     """
+    preset = tutor_preset(tutor)
     name, full = resolve_learner(learner, params, learner_params)
     timing = timing or TutorTiming()
     protocol = protocol or Protocol.paper()
@@ -173,7 +180,7 @@ def settings(
         "world": world,
         "learner": name,
         "params": full,
-        "tutor": {"kind": "scripted", "timing": asdict(timing)},
+        "tutor": {"kind": "scripted", **preset.record(), "timing": asdict(timing)},
         "protocol": protocol.to_dict(),
         "tasks": protocol.tasks_record(),
         "max_steps": max_steps,
@@ -193,6 +200,7 @@ def run_experiment(
     figure: bool = True,
     learner: str = "aara",
     learner_params: dict[str, Any] | None = None,
+    tutor: str = DEFAULT_PRESET,
 ) -> dict[str, Any]:
     """Run the paper's experiment (or ``protocol``) with ``seed``; returns the summary.
 
@@ -208,6 +216,9 @@ def run_experiment(
         AARA's parameters (the AARA learners only; default the paper's).
     learner_params : dict, optional
         A baseline's parameters (see :func:`aara.learners.make_learner`).
+    tutor : str
+        The scripted tutor's reward preset, a name of
+        :data:`aara.tutor.policy.TUTOR_PRESETS` (default ``"at-start"``).
 
     Raises
     ------
@@ -215,8 +226,8 @@ def run_experiment(
         ``out`` cannot take the run (it holds a run and ``overwrite`` is false; it holds
         something else; a live process writes it); checked before anything is built.
     ValueError
-        ``max_steps`` < 1, an unknown ``world``, or a bad learner or parameter
-        (:func:`resolve_learner`).
+        ``max_steps`` < 1, an unknown ``world`` or ``tutor`` preset, or a bad learner or
+        parameter (:func:`resolve_learner`).
     """
     from aara.perception import Perception
 
@@ -226,7 +237,7 @@ def run_experiment(
         raise ValueError(f"unknown world {world!r}; expected one of {WORLDS}")
     timing = timing or TutorTiming()
     protocol = protocol or Protocol.paper()
-    shared = settings(world, params, timing, protocol, max_steps, learner, learner_params)
+    shared = settings(world, params, timing, protocol, max_steps, learner, learner_params, tutor)
     check_run_folder(out, overwrite)
     perception = Perception()
     env = make_world(world)
@@ -256,7 +267,7 @@ def run_experiment(
         env,
         perception,
         model,
-        ScriptedTutor(timing, tables=protocol.tables),
+        ScriptedTutor(timing, tables=protocol.tables, preset=tutor),
         protocol,
         writer,
         seed=seed,

@@ -48,10 +48,12 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qsl
 
+from aara.cli import HelpLines, tutor_help, tutor_preset_arg
 from aara.learners.registry import NAMES, load_learner
 from aara.teach.commands import MAX_MESSAGE_BYTES, MAX_SPEED, MIN_SPEED, MessageTooLarge
 from aara.teach.runner import SessionRunner, _error_reply
 from aara.teach.session import TeachSession
+from aara.tutor.policy import DEFAULT_PRESET
 from aara.tutor.situations import ENVIRONMENTS
 from aara.world import REAL_WORLDS, WORLDS
 
@@ -556,6 +558,7 @@ def build_parser() -> argparse.ArgumentParser:
         "for each start (or given with --token) and printed in the address to open, "
         "http://HOST:PORT/?token=...; the page keeps it in a cookie. The page saves and "
         "loads models only by name, in one folder (--models; default RUN/models).",
+        formatter_class=HelpLines,
     )
     ap.add_argument(
         "--port", type=_port, default=8000, help="TCP port 0..65535 (default 8000; 0: any)"
@@ -626,6 +629,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--env", choices=ENVIRONMENTS, default="E1", help="environment at the start (E1)"
     )
     ap.add_argument("--autopilot", action="store_true", help="start with the scripted tutor on")
+    ap.add_argument(
+        "--tutor",
+        type=tutor_preset_arg,
+        default=DEFAULT_PRESET,
+        metavar="PRESET",
+        help=tutor_help("the autopilot's reward preset"),
+    )
     ap.add_argument(
         "--speed", type=_speed, default=1.0, help="speed factor 0.25..20 or 'max' (default 1)"
     )
@@ -728,6 +738,7 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             env=args.env,
             autopilot=args.autopilot,
+            tutor=args.tutor,
             overwrite=args.overwrite,
             argv=["aara", "teach", *_without_token(sys.argv[1:] if argv is None else argv)],
             models=args.models,

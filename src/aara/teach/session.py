@@ -66,6 +66,7 @@ from aara.teach.commands import (
 from aara.teach.human import HumanTutor
 from aara.teach.models import ModelsFolder
 from aara.tutor.base import NP_MAGNITUDE
+from aara.tutor.policy import DEFAULT_PRESET, tutor_preset
 from aara.tutor.scripted import ScriptedTutor, TutorTiming
 from aara.tutor.situations import ENVIRONMENTS, start_layout
 from aara.world import make_world
@@ -139,6 +140,9 @@ class TeachSession:
         Of a new AARA model (default the paper's); not for a baseline.
     timing : TutorTiming, optional
         The autopilot's timing.
+    tutor : str
+        The autopilot's reward preset, a name of :data:`aara.tutor.policy.TUTOR_PRESETS`
+        (default ``"at-start"``); recorded in the configuration.
     autopilot : bool
         Start with the scripted tutor teaching.
     save_every : int
@@ -173,7 +177,9 @@ class TeachSession:
         overwrite: bool = False,
         argv: list[str] | None = None,
         models: str | Path | None = None,
+        tutor: str = DEFAULT_PRESET,
     ) -> None:
+        preset = tutor_preset(tutor)  # an unknown name: a ValueError naming the presets
         if env not in ENVIRONMENTS:
             raise ValueError(f"unknown environment {env!r}; expected one of {ENVIRONMENTS}")
         if save_every < 1:
@@ -222,7 +228,7 @@ class TeachSession:
             "tutor": {
                 "kind": "interactive",
                 "magnitude": NP_MAGNITUDE,
-                "autopilot": {"kind": "scripted", "timing": asdict(timing)},
+                "autopilot": {"kind": "scripted", **preset.record(), "timing": asdict(timing)},
             },
             "env": env,
             "save_every": save_every,
@@ -240,7 +246,7 @@ class TeachSession:
         self.loop = Loop(self.world, self.perception, model, self.writer)
         self.book = Bookkeeping(self.loop)
         self.human = HumanTutor(env)
-        self.scripted = ScriptedTutor(timing)
+        self.scripted = ScriptedTutor(timing, preset=preset)
         self.env, self.autopilot = env, False
         self.paused = False
         #: Speed factor (1: robot speed), or None: as fast as possible.

@@ -94,7 +94,8 @@ class RewardPolicy:
         bad = [u for u in rewarded if u not in UNIT_NAMES]
         if bad or len(set(rewarded)) != len(rewarded):
             raise ValueError(
-                f"RewardPolicy.rewarded must name units of {UNIT_NAMES}, each once, got {rewarded!r}"
+                f"RewardPolicy.rewarded must name units of {UNIT_NAMES}, each once, "
+                f"got {rewarded!r}"
             )
         object.__setattr__(self, "rewarded", tuple(u for u in UNIT_NAMES if u in rewarded))
 
@@ -132,7 +133,7 @@ class TutorPreset:
     ----------
     name : str
     summary : str
-        One line, for ``--help``.
+        A short line, for ``--help`` (docs/design.md §4 has the whole of it).
     policy : RewardPolicy
     sources : dict
         ``{field: the sentence or reason behind the choice}``.
@@ -160,21 +161,19 @@ _TODAY = {
 _PRESETS = (
     TutorPreset(
         "at-start",
-        "reward a corrected unit as it starts the right reaction (the default)",
+        "reward a corrected unit as it starts",
         RewardPolicy(),
         _TODAY,
     ),
     TutorPreset(
         "at-start-drop",
-        "as at-start, but a reward due within the refractory time is dropped (before "
-        "December 2026)",
+        "at-start, rewards in refractory dropped",
         RewardPolicy(in_refractory="drop"),
         {**_TODAY, "in_refractory": "the tutor before rewards were owed: never given"},
     ),
     TutorPreset(
         "on-arrival",
-        "reward a corrected unit once it has reached the right reaction, or when the "
-        "situation ends first",
+        "reward a corrected unit once it arrives",
         RewardPolicy(reward_when="arrived"),
         {
             **_TODAY,
@@ -184,8 +183,7 @@ _PRESETS = (
     ),
     TutorPreset(
         "paper",
-        "the paper's narrative: the arm rewarded once arrived, the hand never after a "
-        "correction, the hand rewarded at the start of the first visit",
+        "on arrival, arm only; hand rewarded at start",
         RewardPolicy(reward_when="arrived", rewarded=("arm",), unprompted="first-visit"),
         {
             "reward_when": "'The tutor continued to apply NPs to the arm-unit until the "
@@ -208,9 +206,7 @@ _PRESETS = (
 )
 
 #: The presets by name. The default is :data:`DEFAULT_PRESET`.
-TUTOR_PRESETS: MappingProxyType[str, TutorPreset] = MappingProxyType(
-    {p.name: p for p in _PRESETS}
-)
+TUTOR_PRESETS: MappingProxyType[str, TutorPreset] = MappingProxyType({p.name: p for p in _PRESETS})
 #: The preset that runs unless another is named (and that a record made before presets
 #: existed, with no ``"preset"`` in its ``"tutor"``, ran).
 DEFAULT_PRESET = "at-start"
