@@ -61,6 +61,7 @@ SETTINGS = (
     "learner",
     "learner_params",
     "scene",
+    "tutor",
 )
 
 
@@ -83,6 +84,22 @@ RECORDED_DEFAULTS: dict[str, Any] = {
     "tasks": _shipped_tasks_of,
     "scene": "default",
 }
+
+
+def _tutor_of(tutor: Any) -> Any:
+    """A recorded ``"tutor"`` whose ``"preset"`` and ``"policy"`` are missing (records
+    made before tutor presets): it ran the default preset, ``at-start``."""
+    from aara.tutor.policy import DEFAULT_PRESET, tutor_preset
+
+    if isinstance(tutor, dict) and tutor.get("kind") == "scripted" and "preset" not in tutor:
+        preset = tutor_preset(DEFAULT_PRESET).record()
+        return _comparable({"kind": "scripted", **preset, **tutor})
+    return tutor
+
+
+#: What a recorded setting that lacks a part held (records made before the part
+#: existed): a callable of the recorded value.
+RECORDED_PARTS: dict[str, Callable[[Any], Any]] = {"tutor": _tutor_of}
 
 #: The figures compared across seeds, as (key in summary["totals"], label).
 METRICS = (
@@ -301,7 +318,8 @@ def plan_runs(
 
 def _recorded(config: dict[str, Any], key: str) -> Any:
     if key in config:
-        return config[key]
+        fill = RECORDED_PARTS.get(key)
+        return fill(config[key]) if fill else config[key]
     default = RECORDED_DEFAULTS.get(key)
     return default(config) if callable(default) else default
 
