@@ -281,6 +281,27 @@ def _scene_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _scene_list(text: str) -> list[str]:
+    """``--scenes``: names of aara.experiment.run.SCENES, comma-separated, each once."""
+    from aara.experiment.compare import parse_scenes
+
+    try:
+        return parse_scenes(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _scenes_of(args: argparse.Namespace) -> list[str]:
+    """``aara compare``'s scenes: ``--scenes``, else ``--scene`` alone; a scene but
+    default off the MuJoCo world is a one-line error."""
+    scenes = args.scenes if args.scenes is not None else [args.scene]
+    other = [s for s in scenes if s != "default"]
+    if other and args.world != "mujoco":
+        flag = "--scenes" if args.scenes is not None else "--scene"
+        raise UsageError(f"argument {flag}: {other[0]!r} is a scene of --world mujoco only")
+    return scenes
+
+
 def _scene_of(args: argparse.Namespace) -> str:
     if args.scene != "default" and args.world != "mujoco":
         raise UsageError(f"argument --scene: {args.scene!r} is a scene of --world mujoco only")
@@ -410,8 +431,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     protocol = _protocol(args)
     learners, seeds, out = args.learners, args.seeds, args.out
     tutors = args.tutors if args.tutors is not None else [args.tutor]
+    scenes = _scenes_of(args)
     run_kwargs = {"world": args.world, "protocol": protocol, "max_steps": max_steps_for(protocol)}
-    configs = configurations(learners, tutors)
+    configs = configurations(learners, tutors, scenes)
     shared = shared_settings(configs, axes_of(configs), **run_kwargs)
     try:  # refuse before anything is touched
         plan_compare(out, list(shared), seeds, shared, resume=args.resume, overwrite=args.overwrite)
@@ -430,6 +452,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             command=["aara", *argv] if argv is not None else list(sys.argv),
             tutors=tutors,
+            scenes=scenes,
         )
     except (RunFolderError, OSError) as exc:
         return _error(exc)
@@ -478,10 +501,35 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _folder(text: str) -> Path:
+    """``--mechanisms``: an existing folder."""
+    from aara.argtypes import _path, _shown
+
+    path = _path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{_shown(text)} is not a folder")
+    return path
+
+
+def _explain_mechanisms(root: Path) -> int:
+    """``aara explain --mechanisms FOLDER``: the later-visit NPs of its runs by mechanism."""
+    from aara.experiment.explain import format_mechanisms, mechanisms, run_folders
+    from aara.experiment.records import RunRecordError
+
+    try:
+        table = mechanisms(run_folders(root))
+    except (ValueError, FileNotFoundError, RunRecordError, OSError) as exc:
+        return _error(_one_line(str(exc)))
+    print(format_mechanisms(table))
+    return 0
+
+
 def cmd_explain(args: argparse.Namespace) -> int:
     from aara.experiment.explain import explain, format_report
     from aara.experiment.records import write_json_atomic
 
+    if args.mechanisms is not None:
+        return _explain_mechanisms(args.mechanisms)
     rec = _load(args.run)
     if rec is None:
         return 2
@@ -598,7 +646,9 @@ def build_parser() -> argparse.ArgumentParser:
         "never learns ends too). Then OUT/compare.parquet (a row per learner, seed and "
         "visit), OUT/compare.json (per learner: median and min-max over seeds) and "
         "OUT/compare.png (NPs per visit), and the table on stdout. With --tutors, every "
-        "learner is taught by every tutor preset (runs in OUT/<learner>/<tutor>/seed<N>).",
+        "learner is taught by every tutor preset (runs in OUT/<learner>/<tutor>/seed<N>); with "
+        "--scenes, in every scene of the MuJoCo world (the scene is the folder before "
+        "seed<N>).",
         formatter_class=HelpLines,
     )
     p.add_argument(
@@ -648,6 +698,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="tutor presets to compare, comma-separated, each once: every learner is "
         "taught by each (default: --tutor's alone)",
     )
+    _scene_arg(p)
+    p.add_argument(
+        "--scenes",
+        type=_scene_list,
+        default=None,
+        metavar="SCENE,...",
+        help="MuJoCo scenes to compare, comma-separated, each once: every learner and "
+        "preset is taught in each (default: --scene's alone)",
+    )
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("plot", help="redraw Figure 5 from a run folder")
@@ -665,9 +724,20 @@ def build_parser() -> argparse.ArgumentParser:
         description="For every situation: the NPs per unit and trial, the "
         "elements active, the activation margins at each NP; the situations "
         "whose NPs undo each other (destructive overlap) and those helped by "
-        "earlier learning (constructive). Writes RUN/explain.json.",
+        "earlier learning (constructive); each NP on a later visit with the mechanism "
+        "that explains it (docs/design.md §5). Writes RUN/explain.json. With --mechanisms "
+        "FOLDER instead: the later-visit NPs of every run under FOLDER (a comparison's, "
+        "say), counted by mechanism per learner, tutor preset and scene.",
     )
-    p.add_argument("run", type=run_folder, help="a run folder")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("run", type=run_folder, nargs="?", help="a run folder")
+    which.add_argument(
+        "--mechanisms",
+        type=_folder,
+        metavar="FOLDER",
+        help="a folder of runs (e.g. aara compare's --out): their later-visit NPs by "
+        "mechanism, one line per learner/tutor/scene",
+    )
     p.set_defaults(func=cmd_explain)
 
     from aara.survey import taskcheck

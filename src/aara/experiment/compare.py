@@ -3,27 +3,31 @@
 Every learner of :data:`aara.learners.registry.NAMES` is taught by the same scripted tutor
 through the same protocol, on the same world and perception, for each seed: one run
 folder per learner and seed. The tutor's reward preset
-(:data:`aara.tutor.policy.TUTOR_PRESETS`) can be a second axis (``tutors``): then every
-learner is taught by every preset, and a *configuration* (:class:`Configuration`:
-learner, preset) is what each line compares. A visit not learned within its trial cap is
-recorded as not learned and the protocol goes on; a learner that never learns still
-ends, because every run's cap on time-steps (:func:`max_steps_for`) is larger than any
-protocol the tutor can make of it.
+(:data:`aara.tutor.policy.TUTOR_PRESETS`) can be a second axis (``tutors``), and the MuJoCo
+world's scene (:data:`aara.experiment.run.SCENES`) a third (``scenes``): then every
+learner is taught by every preset in every scene, and a *configuration*
+(:class:`Configuration`: learner, preset, scene) is what each line compares. A visit not
+learned within its trial cap is recorded as not learned and the protocol goes on; a
+learner that never learns still ends, because every run's cap on time-steps
+(:func:`max_steps_for`) is larger than any protocol the tutor can make of it.
 
 The folder of a comparison::
 
     OUT/
       <learner>/seed<N>/   one run folder per learner and seed (aara.experiment.records)
       <learner>/<tutor>/seed<N>/   instead, when more than one tutor preset is compared
-      compare.parquet      a row per learner x tutor x seed x visit (:data:`COLUMNS`)
+      <learner>/<tutor>/<scene>/seed<N>/   ... and more than one scene (a single preset:
+                           <learner>/<scene>/seed<N>/)
+      compare.parquet      a row per configuration x seed x visit (:data:`COLUMNS`)
       compare.json         per configuration: medians with min-max over seeds; the command
       compare.png          NPs per visit, one line per configuration (median, quartiles)
       writer.lock          held while ``aara compare`` works on it
 
 A configuration's *label* is its folder under ``OUT`` (``aara``, or ``aara/paper`` when the
-presets vary): the key of ``compare.json``'s ``"learners"`` and the figure's legend. An
-axis that takes a single value stays out of the folders and labels, so a comparison of
-learners alone keeps its layout and resumes as before.
+presets vary, ``aara/paper/hidden-carry`` when the scenes vary too): the key of
+``compare.json``'s ``"learners"`` and the figure's legend. An axis that takes a single
+value stays out of the folders and labels, so a comparison of learners alone (or of one
+scene) keeps its layout and resumes as before.
 
 ``compare.parquet`` holds no wall time: the same seeds give the same table. The runs are
 made in spawned processes (:func:`aara.experiment.aggregate.run_in_processes`).
@@ -61,6 +65,7 @@ from aara.experiment.records.folders import (
     foreign_entries,
     remove_run,
 )
+from aara.experiment.run import SCENES
 from aara.learners.registry import NAMES
 from aara.tutor.policy import DEFAULT_PRESET, TUTOR_PRESETS
 from aara.tutor.scripted import TutorTiming
@@ -74,6 +79,7 @@ __all__ = [
     "format_compare",
     "max_steps_for",
     "parse_learners",
+    "parse_scenes",
     "parse_tutors",
     "plan_compare",
     "visit_table",
@@ -85,6 +91,7 @@ COMPARE_FILES = frozenset({"compare.parquet", "compare.json", "compare.png", LOC
 COLUMNS = (
     "learner",  # the learner's name
     "tutor",  # the tutor's reward preset (aara.tutor.policy.TUTOR_PRESETS)
+    "scene",  # the MuJoCo world's scene (aara.experiment.run.SCENES; "default" elsewhere)
     "seed",
     "visit",  # 1 = the protocol's first visit
     "env",
@@ -105,37 +112,52 @@ COLUMNS = (
 FIGURES = (
     ("tasks_learned", "tasks learned"),
     ("visits_learned", "visits learned"),
+    ("np_total", "NPs"),
     ("np_first_visits", "NPs, first visits"),
     ("np_later_visits", "NPs, later visits"),
+    ("trials_per_task", "trials/task"),
     ("steps", "time-steps"),
     ("wall_time_s", "wall time/run (s)"),
 )
+#: Where the printed table puts the count of runs with no NP on any later visit (after
+#: this figure of :data:`FIGURES`).
+ZERO_LATER_AFTER = "np_later_visits"
 _SEED_DIR = re.compile(r"seed(0|[1-9][0-9]*)")
 
 
 class Configuration(NamedTuple):
-    """What one line of a comparison teaches: a learner, taught by a tutor preset.
+    """What one line of a comparison teaches: a learner, taught by a tutor preset, in a
+    scene of the world.
 
-    A further axis (a scene variant, say) is a further field here, with its names in
-    :data:`AXES`; :func:`configurations`, :func:`axes_of` and :meth:`label` follow.
+    A further axis is a further field here, with its names in :data:`AXES`;
+    :func:`configurations`, :func:`axes_of` and :meth:`label` follow.
     """
 
     learner: str
     tutor: str = DEFAULT_PRESET
+    scene: str = "default"
 
     def label(self, axes: Sequence[str]) -> str:
         """The configuration's name and folder under a comparison's ``OUT``: its values
-        on ``axes`` (the axes that vary), joined by ``/``; e.g. ``aara/paper``."""
+        on ``axes`` (the axes that vary), joined by ``/``; e.g. ``aara/paper`` or
+        ``aara/hidden-carry``."""
         return "/".join(getattr(self, a) for a in axes)
 
 
 #: The axes of a comparison, in the order of their folders, each with its names.
-AXES: dict[str, tuple[str, ...]] = {"learner": NAMES, "tutor": tuple(TUTOR_PRESETS)}
+AXES: dict[str, tuple[str, ...]] = {
+    "learner": NAMES,
+    "tutor": tuple(TUTOR_PRESETS),
+    "scene": SCENES,
+}
 
 
-def configurations(learners: Sequence[str], tutors: Sequence[str]) -> list[Configuration]:
-    """Every learner with every tutor preset, learners first."""
-    return [Configuration(n, t) for n in learners for t in tutors]
+def configurations(
+    learners: Sequence[str], tutors: Sequence[str], scenes: Sequence[str] = ("default",)
+) -> list[Configuration]:
+    """Every learner with every tutor preset in every scene: learners first, then
+    presets, then scenes."""
+    return [Configuration(n, t, sc) for n in learners for t in tutors for sc in scenes]
 
 
 def axes_of(configs: Sequence[Configuration]) -> tuple[str, ...]:
@@ -190,6 +212,38 @@ def parse_tutors(text: str) -> list[str]:
     if twice:
         raise ValueError(f"tutor preset {twice[0]!r} is named twice")
     return names
+
+
+def parse_scenes(text: str) -> list[str]:
+    """``"default,hidden-carry"`` → ``["default", "hidden-carry"]``: names of
+    :data:`aara.experiment.run.SCENES`, each once.
+
+    Raises
+    ------
+    ValueError
+        An empty list, an unknown name (the message lists the scenes), or a name twice.
+    """
+    names = [n.strip() for n in text.split(",")]
+    if not text.strip() or any(not n for n in names):
+        raise ValueError(f"expected scenes like default,hidden-carry, got {text!r}")
+    unknown = [n for n in names if n not in SCENES]
+    if unknown:
+        raise ValueError(f"unknown scene {unknown[0]!r}; scenes are {', '.join(SCENES)}")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"scene {twice[0]!r} is named twice")
+    return names
+
+
+def check_scenes(world: str, scenes: Sequence[str]) -> None:
+    """A ``ValueError`` (one line) if a scene but ``"default"`` is asked of a world that
+    has no scenes (only the MuJoCo world has)."""
+    other = [s for s in scenes if s != "default"]
+    if other and world != "mujoco":
+        raise ValueError(
+            f"scene {other[0]!r} is a scene of the MuJoCo world; the {world} world has only "
+            "'default'"
+        )
 
 
 def max_steps_for(protocol: Protocol, timing: TutorTiming | None = None) -> int:
@@ -329,7 +383,9 @@ def shared_settings(
     from aara.experiment.run import settings
 
     return {
-        c.label(axes): _comparable(settings(learner=c.learner, tutor=c.tutor, **run_kwargs))
+        c.label(axes): _comparable(
+            settings(learner=c.learner, tutor=c.tutor, scene=c.scene, **run_kwargs)
+        )
         for c in configs
     }
 
@@ -348,6 +404,7 @@ def compare(
     figure: bool = True,
     overwrite: bool = False,
     tutors: Sequence[str] | None = None,
+    scenes: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """Teach every learner with every seed (the paper's protocol by default); write
     ``compare.parquet``, ``compare.json`` and ``compare.png``; return ``compare.json``'s
@@ -380,11 +437,17 @@ def compare(
         The scripted tutor's reward presets (:data:`aara.tutor.policy.TUTOR_PRESETS`;
         default ``["at-start"]``): every learner is taught by each. With more than one,
         the runs are in ``out/<learner>/<tutor>/seed<N>``.
+    scenes : list of str, optional
+        The MuJoCo world's scenes (:data:`aara.experiment.run.SCENES`; default
+        ``["default"]``, the only scene of the other worlds): every learner and preset is
+        taught in each. With more than one, the scene is the last folder before
+        ``seed<N>``.
 
     Raises
     ------
     ValueError
-        Bad learners, tutor presets, seeds, world or ``jobs``.
+        Bad learners, tutor presets, scenes (a scene but ``"default"`` off the MuJoCo
+        world), seeds, world or ``jobs``.
     aara.experiment.records.RunFolderError
         ``out`` cannot take the comparison (see :func:`plan_compare`); checked before
         anything is touched.
@@ -393,6 +456,7 @@ def compare(
 
     learners = parse_learners(",".join(learners)) if learners else parse_learners("")
     tutors = parse_tutors(",".join(tutors)) if tutors is not None else [DEFAULT_PRESET]
+    scenes = parse_scenes(",".join(scenes)) if scenes is not None else ["default"]
     seeds = list(seeds)
     if not seeds or any(
         isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**32 for s in seeds
@@ -402,12 +466,13 @@ def compare(
         raise ValueError(f"seeds must be distinct: {seeds!r}")
     if world not in WORLDS:
         raise ValueError(f"unknown world {world!r}; expected one of {WORLDS}")
+    check_scenes(world, scenes)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     protocol = protocol or Protocol.paper()
     max_steps = max_steps_for(protocol)
     run_kwargs = {"world": world, "protocol": protocol, "max_steps": max_steps}
-    configs = configurations(learners, tutors)
+    configs = configurations(learners, tutors, scenes)
     axes = axes_of(configs)
     by_label = {c.label(axes): c for c in configs}
     shared = shared_settings(configs, axes, **run_kwargs)
@@ -429,6 +494,7 @@ def compare(
     errors: dict[tuple[str, int], BaseException] = {}
     result: dict[str, Any] = {}
     presets = f" x {len(tutors)} tutor presets" if len(tutors) > 1 else ""
+    presets += f" x {len(scenes)} scenes" if len(scenes) > 1 else ""
     try:
         echo(
             f"{total} runs ({len(learners)} learners{presets} x {len(seeds)} seeds) on the "
@@ -470,6 +536,7 @@ def compare(
                 "seed": s,
                 "learner": by_label[name].learner,
                 "tutor": by_label[name].tutor,
+                "scene": by_label[name].scene,
                 "figure": figure,
                 **run_kwargs,
             }
@@ -486,6 +553,7 @@ def compare(
                 command=list(command) if command is not None else None,
                 axes=list(axes),
                 tutors=list(tutors),
+                scenes=list(scenes),
                 world=world,
                 seeds=list(seeds),
                 protocol=protocol.to_dict(),
@@ -539,6 +607,7 @@ def visit_table(
                 row: dict[str, Any] = {
                     "learner": config.learner,
                     "tutor": config.tutor,
+                    "scene": config.scene,
                     "seed": s,
                     "visit": i + 1,
                     "env": plan.env,
@@ -589,7 +658,11 @@ def _stats(values: list[float]) -> dict[str, float] | None:
 
 
 def _rows_of(table: Any, config: Configuration) -> Any:
-    return table[(table["learner"] == config.learner) & (table["tutor"] == config.tutor)]
+    return table[
+        (table["learner"] == config.learner)
+        & (table["tutor"] == config.tutor)
+        & (table["scene"] == config.scene)
+    ]
 
 
 def summarize(
@@ -600,13 +673,23 @@ def summarize(
     protocol: Protocol,
 ) -> dict[str, Any]:
     """``compare.json``'s ``"learners"``: per configuration (by label; a learner's name
-    when only learners are compared), its ``learner`` and ``tutor``, the median and
-    min-max over its finished runs of each of :data:`FIGURES`, and each seed's values.
+    when only learners are compared), its ``learner``, ``tutor`` and ``scene``, the median
+    and min-max over its finished runs of each of :data:`FIGURES`, and each seed's values.
 
     * ``tasks_learned``: environments whose first visit was learned (of the protocol's);
     * ``visits_learned``: visits learned, of all the protocol's;
-    * ``np_first_visits`` / ``np_later_visits``: NPs on first visits / on the others;
+    * ``np_total``: NPs in the run (first visits + later visits, E4's included);
+    * ``np_first_visits`` / ``np_later_visits``: NPs on first visits / on the others
+      (a later visit: an environment's occurrence > 1, E4's visits included);
+    * ``trials_per_task``: the trials of the first visit to each task (environment),
+      the leave-after NP-free trials included, averaged over the tasks the run reached;
+      a first visit not learned counts its ``max_trials``. The per-task values are in
+      ``trials_by_task`` (median, min-max over runs, per environment) and each seed's
+      ``trials_first_visit``;
     * ``steps``, ``wall_time_s``: the run's time-steps and wall time.
+
+    Besides these, ``zero_later_visits``: ``{"count": k, "of": n}``, the runs (of the
+    ``n`` finished) with no NP on any later visit, the paper's claim.
     """
     envs = [e for e in protocol.names if any(v.env == e for v in protocol.visits)]
     out: dict[str, Any] = {}
@@ -620,12 +703,18 @@ def summarize(
             rows = rows[rows["seed"] == s]
             first = rows[rows["occurrence"] == 1]
             later = rows[rows["occurrence"] > 1]
+            trials = {
+                str(r.env): int(r.trials) for r in first.itertuples() if r.reached
+            }  # the first visit to each task the run reached
             per_seed[str(s)] = {
                 "status": summary["status"],
                 "tasks_learned": int(first["learned"].sum()),
                 "visits_learned": int(rows["learned"].sum()),
+                "np_total": int(rows["np_total"].sum()),
                 "np_first_visits": int(first["np_total"].sum()),
                 "np_later_visits": int(later["np_total"].sum()),
+                "trials_per_task": float(np.mean(list(trials.values()))) if trials else None,
+                "trials_first_visit": trials,
                 "steps": int(summary["totals"]["steps"]),
                 "wall_time_s": float(summary["totals"].get("wall_time_s", float("nan"))),
             }
@@ -635,9 +724,27 @@ def summarize(
         out[name] = {
             "learner": config.learner,
             "tutor": config.tutor,
+            "scene": config.scene,
             "runs": len(per_seed),
             "statuses": statuses,
-            **{key: _stats([v[key] for v in per_seed.values()]) for key, _ in FIGURES},
+            **{
+                key: _stats([v[key] for v in per_seed.values() if v[key] is not None])
+                for key, _ in FIGURES
+            },
+            "zero_later_visits": {
+                "count": sum(v["np_later_visits"] == 0 for v in per_seed.values()),
+                "of": len(per_seed),
+            },
+            "trials_by_task": {
+                env: _stats(
+                    [
+                        v["trials_first_visit"][env]
+                        for v in per_seed.values()
+                        if env in v["trials_first_visit"]
+                    ]
+                )
+                for env in envs
+            },
             "per_seed": per_seed,
         }
     return {"learners": out, "tasks": envs, "visits": len(protocol.visits)}
@@ -652,16 +759,24 @@ def format_compare(result: dict[str, Any]) -> str:
             return f"{v:.0f}"
         return f"{v:.1f}"
 
-    table = [["/".join(result.get("axes", ["learner"])), "runs", *(lb for _, lb in FIGURES)]]
+    head = ["/".join(result.get("axes", ["learner"])), "runs"]
+    for key, lb in FIGURES:
+        head.append(lb)
+        if key == ZERO_LATER_AFTER:
+            head.append("no later NP")
+    table = [head]
     for name, row in result["learners"].items():
         cells = [name, f"{row['runs']}/{len(seeds)}"]
         for key, _ in FIGURES:
-            st = row[key]
+            st = row.get(key)
             cells.append(
                 "-"
                 if st is None
                 else f"{num(st['median'], key)} ({num(st['min'], key)}-{num(st['max'], key)})"
             )
+            if key == ZERO_LATER_AFTER:
+                zero = row.get("zero_later_visits")
+                cells.append("-" if zero is None else f"{zero['count']}/{zero['of']}")
         table.append(cells)
     widths = [max(len(r[i]) for r in table) for i in range(len(table[0]))]
     lines = [
@@ -675,6 +790,10 @@ def format_compare(result: dict[str, Any]) -> str:
     lines.append(
         f"  tasks learned: of {n_tasks} (first visit learned); visits learned: of {n_visits}; "
         "median (min-max) over seeds"
+    )
+    lines.append(
+        "  no later NP: runs with no NP on any later visit, of those finished; trials/task: "
+        "trials of the first visit to each task, averaged over the tasks"
     )
     capped = [
         f"{name} {row['statuses']['max_steps']}"

@@ -15,6 +15,25 @@ open question (§V):
   without any NP there, on weights that NPs in earlier situations had set (shared elements,
   same direction) — generalisation.
 
+Every NP on a later visit (an environment's occurrence > 1, E4's visits included; the
+paper saw none) is labelled with the *mechanism* that explains it (:func:`mechanism_of`,
+docs/design.md §5), by the first of these rules that holds:
+
+1. a reward (n > 0) that follows, in the same visit, trial and situation, a punishment of
+   the same unit: that punishment's mechanism (the reward of its correction);
+2. **M1**, the hand opens mid-carry: a hand NP, reason "started a wrong reaction", the
+   hand opening (state ``open``, wanted ``closed``) in ``<env>: green held`` or
+   ``<env>: blue held``;
+3. **M2**, the arm waits at POS5 at the start of an E1 trial (the end of an E1 trial
+   looks like the start of E2, whose arm goes to POS5): an arm NP in E1's
+   ``E1: green at POS1, hand empty`` whose judged reaction is ``POS5``;
+4. **M3**, after E3's carries: any other arm NP in E1#3 or E3#2 (the first visits after
+   E3's); its label says whether the ball was held then (the situation ``... held``) or
+   the hand empty (the start of a trial);
+5. otherwise ``other: <situation> <unit> <state>→<wanted>``.
+
+:func:`mechanisms` tabulates them over many run folders (``aara explain --mechanisms``).
+
 Everything is computed from the run record alone.
 
 A baseline's record (``aara run --learner ...``) is explained as far as AARA's notions
@@ -38,6 +57,114 @@ from aara.perception import element_name
 
 #: The learners that are AARA (the others have no α, λ, μ).
 AARA_LEARNERS = ("aara", "aara-multiplicative")
+
+#: The mechanisms of later-visit NPs (see the module docstring), key -> what it is.
+MECHANISMS: dict[str, str] = {
+    "M1": "the hand opens mid-carry",
+    "M2": "the arm waits at POS5 at the start of an E1 trial",
+    "M3": "an arm NP in E1#3 or E3#2, after E3's carries",
+    "other": "none of the above",
+}
+
+
+def mechanism_of(event: dict[str, Any], env: str, occurrence: int) -> tuple[str, str]:
+    """The mechanism of one NP (rules 2-5 of the module docstring; rule 1, a reward
+    taking its punishment's, is :func:`later_visit_nps`'): ``(key, label)``, a key of
+    :data:`MECHANISMS` and a line that says it.
+
+    Parameters
+    ----------
+    event : dict
+        The NP event (``unit``, ``reason``, ``situation``, ``state``, ``appropriate``).
+    env : str
+        The environment of the NP's visit (e.g. ``"E1"``).
+    occurrence : int
+        The visit's occurrence of ``env`` (1 = the first visit).
+    """
+    unit, state, want = event.get("unit"), event.get("state"), event.get("appropriate")
+    situation = str(event.get("situation", ""))
+    if (
+        unit == "hand"
+        and event.get("reason") == "started a wrong reaction"
+        and (state, want) == ("open", "closed")
+        and situation in (f"{env}: green held", f"{env}: blue held")
+    ):
+        return "M1", f"M1 {MECHANISMS['M1']} ({situation})"
+    if (
+        unit == "arm"
+        and env == "E1"
+        and situation == "E1: green at POS1, hand empty"
+        and state == "POS5"
+    ):
+        return "M2", f"M2 {MECHANISMS['M2']}"
+    if unit == "arm" and (env, occurrence) in (("E1", 3), ("E3", 2)):
+        when = "ball held" if situation.endswith(" held") else "hand empty"
+        return "M3", f"M3 arm NP in {env}#{occurrence}, {when} ({situation})"
+    return "other", f"other: {situation} {unit} {state}→{want}"
+
+
+def later_visit_nps(
+    nps: list[dict[str, Any]], env_of_visit: dict[int, str], occurrence_of_visit: dict[int, int]
+) -> list[dict[str, Any]]:
+    """The NPs of later visits (occurrence > 1), in order, each with its ``env``,
+    ``occurrence``, ``mechanism`` (a key of :data:`MECHANISMS`) and ``mechanism_label``:
+    the rules of the module docstring."""
+    out: list[dict[str, Any]] = []
+    punished: dict[tuple, tuple[str, str]] = {}  # (visit, trial, situation, unit) -> last
+    for e in nps:
+        occ = int(occurrence_of_visit.get(e["visit"], 1))
+        if occ <= 1:
+            continue
+        env = str(env_of_visit.get(e["visit"], str(e.get("situation", "")).split(":")[0]))
+        key = (e["visit"], e.get("trial"), e.get("situation"), e["unit"])
+        if e["n"] > 0 and key in punished:
+            mech, label = punished[key]
+            label += " (the reward of its correction)"
+        else:
+            mech, label = mechanism_of(e, env, occ)
+            if e["n"] < 0:
+                punished[key] = (mech, label)
+        out.append(
+            {
+                **{
+                    k: e.get(k)
+                    for k in (
+                        "t",
+                        "visit",
+                        "trial",
+                        "situation",
+                        "unit",
+                        "n",
+                        "reason",
+                        "state",
+                        "appropriate",
+                        "margin_before",
+                        "margin_after",
+                    )
+                },
+                "env": env,
+                "occurrence": occ,
+                "mechanism": mech,
+                "mechanism_label": label,
+            }
+        )
+    return out
+
+
+def _visits_of(df: Any) -> tuple[dict[int, str], dict[int, int]]:
+    """Each visit's environment and occurrence, from the steps."""
+    by_visit = df.groupby("visit")
+    occurrence = {int(k): int(v) for k, v in by_visit["occurrence"].first().items()}
+    env = {int(k): str(v) for k, v in by_visit["env"].first().items()} if "env" in df else {}
+    return env, occurrence
+
+
+def mechanism_counts(rows: list[dict[str, Any]]) -> dict[str, int]:
+    """NPs per mechanism key (every key of :data:`MECHANISMS`, zeros included)."""
+    counts = dict.fromkeys(MECHANISMS, 0)
+    for r in rows:
+        counts[r["mechanism"]] += 1
+    return counts
 
 
 @dataclass
@@ -145,7 +272,8 @@ def explain(record: RunRecord | str | Path) -> dict[str, Any]:
 
     destructive = _undoing(nps) if is_aara else []
     constructive = _constructive(df, p, alpha, nps, units) if alpha is not None else []
-    revisits = [r for r in np_rows if occurrence_of_visit.get(r["visit"], 1) > 1]
+    env_of_visit, _ = _visits_of(df)
+    revisits = later_visit_nps(nps, env_of_visit, occurrence_of_visit)
     return {
         "run": str(rec.folder),
         "learner": learner,
@@ -157,6 +285,7 @@ def explain(record: RunRecord | str | Path) -> dict[str, Any]:
         "situations": [r.__dict__ for r in reports.values()],
         "nps": np_rows,
         "revisit_nps": revisits,
+        "mechanisms": mechanism_counts(revisits),
         "destructive": destructive,
         "constructive": constructive,
     }
@@ -296,10 +425,22 @@ def format_report(report: dict[str, Any], max_nps: int = 60) -> str:
     if report["revisit_nps"]:
         lines.append("NPs on later visits (the paper's claim is none):")
         for e in report["revisit_nps"]:
+            where = f"{e['env']}#{e['occurrence']} " if "env" in e else ""
+            mech = f" [{e['mechanism']}]" if "mechanism" in e else ""
             lines.append(
-                f"  t={e['t']:>5} {e['unit']} {e['n']:+.1f} {e['state']} "
-                f"(want {e['appropriate']}) in {e['situation']}: {e['reason']}"
+                f"  t={e['t']:>5} {where}{e['unit']} {e['n']:+.1f} {e['state']} "
+                f"(want {e['appropriate']}) in {e['situation']}: {e['reason']}{mech}"
             )
+        if "mechanisms" in report:
+            lines.append("")
+            lines.append("Later-visit NPs by mechanism (rules: aara.experiment.explain):")
+            labels: dict[tuple[str, str], int] = defaultdict(int)
+            for e in report["revisit_nps"]:
+                labels[(e["mechanism"], e["mechanism_label"])] += 1
+            for key, n in report["mechanisms"].items():
+                if n:
+                    lines.append(f"  {key}: {n}  ({MECHANISMS[key]})")
+                    lines.extend(f"      {lb}: {c}" for (k, lb), c in labels.items() if k == key)
     else:
         lines.append("No NP on any later visit.")
     lines.append("")
@@ -334,3 +475,122 @@ def explain_run(folder: str | Path | RunRecord) -> str:
     report = explain(rec)
     write_json_atomic(rec.folder / "explain.json", report)
     return format_report(report)
+
+
+# --------------------------------------------------------------------------- many runs
+def run_folders(root: str | Path) -> list[Path]:
+    """The run folders (those with a ``config.json``) at or under ``root``: ``root``
+    itself if it is one, else every one below it (a comparison's, an ``aara run``'s), in
+    order of their paths, ``seed<N>`` by N.
+
+    Raises
+    ------
+    ValueError
+        ``root`` is not a folder, or holds no run folder.
+    """
+    import re
+
+    root = Path(root)
+    if not root.is_dir():
+        raise ValueError(f"folder of runs: {root} is not a folder")
+    if (root / "config.json").is_file():
+        return [root]
+
+    def order(p: Path) -> list[Any]:
+        return [int(x) if x.isdigit() else x for x in re.split(r"(\d+)", str(p.relative_to(root)))]
+
+    found = sorted({c.parent for c in root.rglob("config.json") if c.is_file()}, key=order)
+    if not found:
+        raise ValueError(f"folder of runs: {root} holds no run folder (no config.json below it)")
+    return found
+
+
+def mechanisms(folders: list[str | Path] | str | Path) -> dict[str, Any]:
+    """The mechanisms of the later-visit NPs of many runs.
+
+    Parameters
+    ----------
+    folders : path or list of paths
+        Run folders, or a folder of runs (:func:`run_folders`: a comparison's, say).
+
+    Returns
+    -------
+    dict
+        ``"runs"``: a pandas DataFrame, one row per run: ``run`` (its folder), ``learner``,
+        ``tutor`` (the reward preset), ``scene``, ``seed``, ``status``,
+        ``later_visit_nps`` and a column per key of :data:`MECHANISMS` (its NPs);
+        ``"nps"``: one row per later-visit NP (``run``, the rows of
+        :func:`later_visit_nps`).
+    """
+    import pandas as pd
+
+    if isinstance(folders, str | Path):
+        folders = run_folders(folders)
+    runs, nps = [], []
+    for folder in folders:
+        rec = load_run(folder)
+        rec.require_columns(["t", "visit", "trial", "occurrence"], "label its later-visit NPs")
+        env, occ = _visits_of(rec.steps)
+        rows = later_visit_nps(rec.nps(), env, occ)
+        tutor = rec.config.get("tutor")
+        preset = tutor.get("preset", "at-start") if isinstance(tutor, dict) else "at-start"
+        runs.append(
+            {
+                "run": str(rec.folder),
+                "learner": rec.config.get("learner", "aara"),
+                "tutor": preset,
+                "scene": rec.config.get("scene", "default"),
+                "seed": rec.config.get("seed"),
+                "status": rec.status,
+                "later_visit_nps": len(rows),
+                **mechanism_counts(rows),
+            }
+        )
+        nps.extend({"run": str(rec.folder), **r} for r in rows)
+    columns = ["run", "env", "occurrence", "visit", "trial", "t", "unit", "n", "reason"]
+    columns += ["situation", "state", "appropriate", "mechanism", "mechanism_label"]
+    return {
+        "runs": pd.DataFrame(runs),
+        "nps": pd.DataFrame(nps, columns=columns) if not nps else pd.DataFrame(nps)[columns],
+    }
+
+
+def format_mechanisms(table: dict[str, Any]) -> str:
+    """:func:`mechanisms`' tables as text: per configuration (learner, tutor preset,
+    scene), the runs, the later-visit NPs (median, min-max over runs), the runs with none,
+    and the NPs of each mechanism (total; runs with any); then the labels of the NPs
+    that no rule names (``other``)."""
+    runs, nps = table["runs"], table["nps"]
+    head = ["learner/tutor/scene", "runs", "later NPs", "none", *MECHANISMS]
+    out = [head]
+    for (learner, tutor, scene), g in runs.groupby(["learner", "tutor", "scene"], sort=False):
+        later = g["later_visit_nps"].to_numpy()
+        cells = [
+            f"{learner}/{tutor}/{scene}",
+            str(len(g)),
+            f"{np.median(later):g} ({later.min()}-{later.max()})",
+            f"{int((later == 0).sum())}/{len(g)}",
+        ]
+        cells += [f"{int(g[k].sum())} ({int((g[k] > 0).sum())})" for k in MECHANISMS]
+        out.append(cells)
+    widths = [max(len(r[i]) for r in out) for i in range(len(head))]
+    lines = [
+        "  ".join(
+            c.ljust(w) if i == 0 else c.rjust(w)
+            for i, (c, w) in enumerate(zip(r, widths, strict=True))
+        )
+        for r in out
+    ]
+    lines.append(
+        "  later NPs: median (min-max) over runs; none: runs with no later-visit NP; per "
+        "mechanism: NPs (runs with any)"
+    )
+    for key, what in MECHANISMS.items():
+        lines.append(f"  {key}: {what}")
+    other = nps[nps["mechanism"] == "other"]
+    if len(other):
+        lines.append("")
+        lines.append("NPs no rule names:")
+        for label, n in other["mechanism_label"].value_counts().items():
+            lines.append(f"  {n:>4}  {label}")
+    return "\n".join(lines)
