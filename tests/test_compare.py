@@ -17,7 +17,22 @@ import pandas as pd
 import pytest
 
 from aara.cli import main
-from aara.experiment.compare import COLUMNS, max_steps_for, parse_learners
+from aara.experiment.compare import (
+    COLUMNS,
+    Configuration,
+    _entries,
+    axes_of,
+    compare,
+    configurations,
+    format_compare,
+    max_steps_for,
+    parse_learners,
+    parse_scenes,
+    run_folder,
+    shared_settings,
+    summarize,
+    visit_table,
+)
 from aara.experiment.explain import explain, format_report
 from aara.experiment.figures import figure5
 from aara.experiment.protocol import Protocol
@@ -203,3 +218,139 @@ def test_a_baselines_run_is_drawn_and_explained_as_far_as_it_goes(made: Path, tm
     assert "not computed for it" in out and "λ/μ =" not in out
     aara = explain(load_run(made / "aara" / "seed0"))
     assert aara["lambda_over_mu"] == pytest.approx(1.0) and aara["not_computed"] == []
+
+
+# --------------------------------------------------------------------------- the figures
+def test_the_ablation_figures_are_the_tables(made: Path) -> None:
+    """Total NPs, runs with no later-visit NP and trials per task, from the table."""
+    result = json.loads((made / "compare.json").read_text())
+    df = table(made)
+    assert (df["scene"] == "default").all() and (df["tutor"] == "at-start").all()
+    for learner, agg in result["learners"].items():
+        assert agg["scene"] == "default"
+        for s in SEEDS:
+            rows, v = rows_of(df, learner, s), agg["per_seed"][str(s)]
+            assert v["np_total"] == int(rows["np_total"].sum())
+            assert v["np_total"] == v["np_first_visits"] + v["np_later_visits"]
+            assert v["trials_first_visit"] == dict(
+                zip(rows["env"], map(int, rows["trials"]), strict=True)
+            )
+            assert v["trials_per_task"] == pytest.approx(rows["trials"].mean())
+        assert agg["zero_later_visits"] == {"count": 2, "of": 2}  # no environment came back
+    text = format_compare(result)
+    assert "no later NP" in text.splitlines()[0] and "trials/task" in text.splitlines()[0]
+    assert "2/2" in text.splitlines()[1]
+
+
+def _summary(visits: list[tuple[int, int, int, bool]]) -> dict:
+    """A run's summary with visits of (NPs -, NPs +, trials, learned)."""
+    vs = [
+        {
+            "np_negative": neg,
+            "np_positive": pos,
+            "unteachable": 0,
+            "trials": trials,
+            "trials_reset": 0,
+            "steps": 100 * trials,
+            "learned": learned,
+        }
+        for neg, pos, trials, learned in visits
+    ]
+    return {
+        "status": "complete",
+        "visits": vs,
+        "totals": {"steps": sum(v["steps"] for v in vs), "wall_time_s": 1.0},
+    }
+
+
+def test_runs_with_no_later_np_and_trials_per_task_count_the_right_visits() -> None:
+    protocol = Protocol.parse("E1,E2,E1", max_trials=9, leave_after=4)
+    config = {"aara": Configuration("aara")}
+    summaries = {
+        ("aara", 0): _summary([(3, 1, 6, True), (1, 0, 5, True), (0, 0, 4, True)]),
+        ("aara", 1): _summary([(2, 0, 5, True), (4, 2, 9, False), (2, 1, 5, True)]),
+        ("aara", 2): _summary([(0, 0, 4, True), (0, 0, 4, True), (0, 0, 4, True)]),
+    }
+    df = visit_table(summaries, protocol, config, [0, 1, 2])
+    agg = summarize(df, summaries, config, [0, 1, 2], protocol)["learners"]["aara"]
+    assert agg["zero_later_visits"] == {"count": 2, "of": 3}  # seed 1's E1#2 had 3
+    assert [agg["per_seed"][str(s)]["np_total"] for s in range(3)] == [5, 11, 0]
+    assert [agg["per_seed"][str(s)]["np_later_visits"] for s in range(3)] == [0, 3, 0]
+    # the first visits' trials only (E1#2 is not a task's first visit); a visit not
+    # learned counts the trials it took
+    assert [agg["per_seed"][str(s)]["trials_per_task"] for s in range(3)] == [5.5, 7.0, 4.0]
+    assert agg["trials_per_task"] == {"median": 5.5, "min": 4.0, "max": 7.0}
+    assert agg["trials_by_task"]["E2"] == {"median": 5.0, "min": 4.0, "max": 9.0}
+    assert set(agg["trials_by_task"]) == {"E1", "E2"}  # the protocol's tasks
+    assert agg["np_total"] == {"median": 5.0, "min": 0.0, "max": 11.0}
+
+
+# --------------------------------------------------------------------------- scenes
+def test_configurations_and_labels_with_scenes() -> None:
+    one = configurations(["aara", "tamer"], ["at-start"])
+    assert axes_of(one) == ("learner",) and [c.label(axes_of(one)) for c in one] == [
+        "aara",
+        "tamer",
+    ]  # one scene: the layout of a comparison of learners, unchanged
+    two = configurations(["aara"], ["at-start"], ["default", "hidden-carry"])
+    assert two == [Configuration("aara"), Configuration("aara", "at-start", "hidden-carry")]
+    assert axes_of(two) == ("learner", "scene")
+    assert [c.label(axes_of(two)) for c in two] == ["aara/default", "aara/hidden-carry"]
+    four = configurations(["aara"], ["at-start", "paper"], ["default", "hidden-carry"])
+    axes = axes_of(four)
+    assert axes == ("learner", "tutor", "scene")
+    assert [c.label(axes) for c in four] == [
+        "aara/at-start/default",
+        "aara/at-start/hidden-carry",
+        "aara/paper/default",
+        "aara/paper/hidden-carry",
+    ]
+    shared = shared_settings(four, axes, world="mujoco", protocol=PROTOCOL, max_steps=10)
+    assert [v["scene"] for v in shared.values()] == ["default", "hidden-carry"] * 2
+    assert [v["tutor"]["preset"] for v in shared.values()] == ["at-start"] * 2 + ["paper"] * 2
+    assert parse_scenes("hidden-carry, default") == ["hidden-carry", "default"]
+    for bad, said in (
+        ("", "expected scenes"),
+        ("nope", "unknown scene 'nope'"),
+        ("default,default", "named twice"),
+    ):
+        with pytest.raises(ValueError, match=said):
+            parse_scenes(bad)
+
+
+def test_the_runs_of_a_scene_axis_are_found_where_they_are_made(tmp_path: Path) -> None:
+    configs = configurations(["aara"], ["at-start", "paper"], ["default", "hidden-carry"])
+    axes = axes_of(configs)
+    for c in configs:
+        run_folder(tmp_path, c.label(axes), 3).mkdir(parents=True)
+    assert (tmp_path / "aara" / "paper" / "hidden-carry" / "seed3").is_dir()
+    runs, foreign = _entries(tmp_path)
+    assert foreign == []
+    assert sorted(runs) == sorted((c.label(axes), 3) for c in configs)
+    (tmp_path / "aara" / "hidden-carry").mkdir()  # a scene with no preset above it
+    (tmp_path / "aara" / "hidden-carry" / "seed0").mkdir()
+    (tmp_path / "aara" / "paper" / "nope").mkdir()
+    runs, foreign = _entries(tmp_path)
+    assert ("aara/hidden-carry", 0) in runs and foreign == ["aara/paper/nope/"]
+
+
+@pytest.mark.parametrize("world", ["abstract", "fast"])
+def test_a_scene_off_the_mujoco_world_is_refused_before_anything_runs(
+    tmp_path: Path, capsys, world: str
+) -> None:
+    out = tmp_path / "x"
+    base = ["compare", "--world", world, "--protocol", "E1", "--seeds", "0", "--out", str(out)]
+    for extra, flag in (
+        (["--scene", "hidden-carry"], "--scene"),
+        (["--scenes", "default,hidden-carry"], "--scenes"),
+    ):
+        assert main([*base, *extra]) == 2
+        err = capsys.readouterr().err
+        assert f"argument {flag}: 'hidden-carry' is a scene of --world mujoco only" in err
+        assert err.count("\n") == 1, err
+    assert main([*base, "--scenes", "default,nope"]) == 2
+    assert "unknown scene 'nope'" in capsys.readouterr().err
+    assert not out.exists()
+    with pytest.raises(ValueError, match=f"the {world} world has only 'default'"):
+        compare(out, ["aara"], [0], world=world, protocol=PROTOCOL, scenes=["hidden-carry"])
+    assert not out.exists()
