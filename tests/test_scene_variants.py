@@ -192,3 +192,14 @@ def test_config_records_the_scene_and_resume_refuses_another(tmp_path):
     check_settings(out, config, _comparable(settings("abstract", max_steps=30)), "")
     with pytest.raises(RunFolderError, match="another 'scene'"):
         check_settings(out, config, other, "")
+
+
+def test_fast_world_refuses_a_scene_variant():
+    """The fast world's table was calibrated on the default scene: a variant is refused
+    before anything runs, not recorded and silently ignored."""
+    from aara.experiment.run import check_scene, settings
+
+    with pytest.raises(ValueError, match="fast world has only 'default'"):
+        check_scene("fast", "hidden-carry")
+    with pytest.raises(ValueError, match="fast world has only 'default'"):
+        settings(world="fast", scene="hidden-carry")

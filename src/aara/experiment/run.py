@@ -81,13 +81,14 @@ SCENES = ("default", "hidden-carry")
 
 
 def check_scene(world: str, scene: str) -> None:
-    """A ``ValueError`` unless ``scene`` is a scene of ``world`` (the abstract world has
-    only ``"default"``)."""
+    """A ``ValueError`` unless ``scene`` is a scene of ``world`` (only the MuJoCo world
+    has variants; the abstract and fast worlds have only ``"default"``: the fast world's
+    calibration table was made on the default scene)."""
     if not isinstance(scene, str) or scene not in SCENES:
         raise ValueError(f"unknown scene {scene!r}; expected one of {SCENES}")
-    if world == "abstract" and scene != "default":
+    if world != "mujoco" and scene != "default":
         raise ValueError(
-            f"scene {scene!r} is a scene of the MuJoCo world; the abstract world has only 'default'"
+            f"scene {scene!r} is a scene of the MuJoCo world; the {world} world has only 'default'"
         )
 
 
