@@ -5,6 +5,7 @@ Subcommands::
     aara demo        re-run the paper's experiment on the simulated iCub (one seed)
     aara run         many seeds in parallel, then the aggregate of their figures
     aara compare     AARA beside Ashby's two systems and TAMER, same tutor and protocol
+    aara sweep       a scaling study's grid of runs on Dask, into one table and figures
     aara plot        redraw Figure 5 from a run folder
     aara explain     why a run needed the NPs it needed (situations, overlaps)
     aara situations  what the robot's eye sees in each situation (visibility check)
@@ -412,6 +413,47 @@ def cmd_explain(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``aara sweep`` (the block of :mod:`aara.experiment.sweep`)."""
+    from aara.experiment.records import RunFolderError
+    from aara.experiment.scaling import format_scaling
+    from aara.experiment.study import DEFAULT_STUDY, StudyFileError, load_study
+    from aara.experiment.sweep import sweep
+
+    if args.scheduler is not None and any(a.startswith("--workers") for a in args.argv):
+        raise UsageError("argument --workers: is the LocalCluster's; not with --scheduler")
+    path = args.study
+    if str(path) == "default" and not path.exists():
+        path = DEFAULT_STUDY
+    try:
+        study = load_study(path)
+    except StudyFileError as exc:
+        return _error(_one_line(str(exc)))
+    out = args.out or Path("runs") / f"sweep-{study.name}"
+    try:
+        result = sweep(
+            study,
+            out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            resume=args.resume,
+            retries=args.retries,
+        )
+    except (RunFolderError, ValueError, OSError) as exc:
+        return _error(exc)
+    if "scaling" in result:
+        print(format_scaling(result["scaling"]))
+    print(
+        f"{result['finished']}/{result['runs']} runs finished in {result['wall_time_s']:.0f} s"
+        f" -> {out}/sweep.parquet, scaling.json and figures"
+    )
+    for run, why in result["failed"].items():
+        print(f"  FAILED {run}: {why}")
+    if result["not_run"]:
+        print(f"  {len(result['not_run'])} runs not made (aara sweep --resume)")
+    return 1 if result["failed"] or result["not_run"] else 0
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, with its errors on one line (exit status 2)."""
 
@@ -546,6 +588,53 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _protocol_args(p)
     p.set_defaults(func=cmd_compare)
+
+    # ---- aara sweep (aara.experiment.sweep; docs/scaling.md)
+    p = sub.add_parser(
+        "sweep",
+        help="a scaling study's grid of runs on Dask, into one table and its figures",
+        description="Read the study file (docs/scaling.md, 'Writing a study'), make every "
+        "run of its grid (learners x rules x task orders x seeds x settings; each teaches "
+        "its N tasks cumulatively) on Dask distributed: a LocalCluster of --workers "
+        "processes by default, or the workers of --scheduler. Each run goes in "
+        "OUT/runs/<run id>; OUT/sweep.parquet (a row per run x task visit) is rewritten "
+        "as runs finish; then OUT/scaling.json and the figures. A run that fails is "
+        "retried; --resume makes only the runs not finished.",
+    )
+    p.add_argument(
+        "study", type=Path, help="the study file (.toml), or 'default' for the shipped one"
+    )
+    p.add_argument(
+        "--out",
+        type=out_folder,
+        help="the sweep's folder (default runs/sweep-<study name>); must be new or empty "
+        "unless --resume",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="a running Dask scheduler (e.g. tcp://10.0.0.1:8786) whose workers see --out; "
+        "default: a LocalCluster on this machine",
+    )
+    p.add_argument(
+        "--workers",
+        type=int_in(1, MAX_JOBS),
+        default=2,
+        help=f"LocalCluster worker processes, one thread each, 1..{MAX_JOBS} (default 2)",
+    )
+    p.add_argument(
+        "--retries",
+        type=int_in(0, 100),
+        default=2,
+        help="times a run that raises is tried again (default 2)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the runs that finished, make the others (from scratch), rewrite the "
+        "table and figures",
+    )
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("plot", help="redraw Figure 5 from a run folder")
     p.add_argument("run", type=run_folder, help="a run folder (from aara demo, run or teach)")

@@ -131,9 +131,8 @@ def survival_curve(rows: Any) -> dict[int, dict[str, Any]]:
     firsts = reached[(reached["kind"] == "new") & reached["learned"]]
     rev = reached[reached["kind"] == "revisit"]
     lost_at: dict[tuple[str, str], list[bool]] = {}
-    for run, env, later, lost in rev.sort_values("later_tasks")[
-        ["run_id", "env", "later_tasks", "lost"]
-    ].itertuples(index=False):
+    ordered = rev.sort_values("later_tasks", kind="stable")[["run_id", "env", "lost"]]
+    for run, env, lost in ordered.itertuples(index=False):
         lost_at.setdefault((run, env), []).append(bool(lost))
     most = int(rows["n_tasks"].max()) - 1 if len(rows) else 0
     out = {}
@@ -259,7 +258,8 @@ def draw_figures(summary: dict[str, Any], out: str | Path) -> list[Path]:
             ax.set_xlabel("N: tasks taught so far")
             ax.xaxis.get_major_locator().set_params(integer=True)
             ax.grid(alpha=0.3)
-        axes[0].legend(fontsize=8)
+        if axes[0].get_legend_handles_labels()[0]:
+            axes[0].legend(fontsize=8)
         fig.suptitle(title + " (mean, band: 95% bootstrap CI)", fontsize=10)
         fig.tight_layout()
         _save(fig, out / name)
@@ -288,16 +288,15 @@ def draw_figures(summary: dict[str, Any], out: str | Path) -> list[Path]:
     ax.set_ylim(-0.03, 1.03)
     ax.xaxis.get_major_locator().set_params(integer=True)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     ax.set_title("Survival of a learned task (mean, band: 95% bootstrap CI)", fontsize=10)
     fig.tight_layout()
     _save(fig, out / "survival.png")
     paths.append(out / "survival.png")
 
     labels = list(curves)
-    fig, axes = plt.subplots(
-        1, len(labels), figsize=(4.2 * len(labels) + 1, 4.0), squeeze=False
-    )
+    fig, axes = plt.subplots(1, len(labels), figsize=(4.2 * len(labels) + 1, 4.0), squeeze=False)
     for ax, label in zip(axes[0], labels, strict=True):
         m = curves[label]["interference"]
         tasks = sorted(m)
@@ -307,8 +306,14 @@ def draw_figures(summary: dict[str, Any], out: str | Path) -> list[Path]:
                 cell = m[i].get(j)
                 if cell:
                     grid[a, b] = cell["p"]
-                    ax.text(b, a, f"{cell['p']:.2f}\nn={cell['n']}", ha="center", va="center",
-                            fontsize=7)
+                    ax.text(
+                        b,
+                        a,
+                        f"{cell['p']:.2f}\nn={cell['n']}",
+                        ha="center",
+                        va="center",
+                        fontsize=7,
+                    )
         im = ax.imshow(grid, vmin=0, vmax=1, cmap="Reds")
         ax.set_xticks(range(len(tasks)), tasks, fontsize=8)
         ax.set_yticks(range(len(tasks)), tasks, fontsize=8)

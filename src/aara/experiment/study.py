@@ -63,6 +63,7 @@ from aara.tutor.scripted import TutorTiming
 from aara.tutor.table import Table
 
 __all__ = [
+    "DEFAULT_STUDY",
     "RULES",
     "RunSpec",
     "Study",
@@ -75,6 +76,8 @@ __all__ = [
 
 #: AARA's update rules, and the learner name of each (:data:`aara.experiment.run.AARA_LEARNERS`).
 RULES = {"threshold": "aara", "multiplicative": "aara-multiplicative"}
+#: The shipped default study (``aara sweep default``).
+DEFAULT_STUDY = Path(__file__).with_name("studies") / "default.toml"
 #: The most runs one study may make (a typo like ``seeds = "0-99999"`` is refused).
 MAX_RUNS = 100_000
 
@@ -333,9 +336,7 @@ class Study:
         )
         for world, trials, leave, n, (learner, rule), order, seed in combos:
             order = order[:n]
-            protocol = cumulative_protocol(
-                order, [self.tasks[e] for e in order], trials, leave
-            )
+            protocol = cumulative_protocol(order, [self.tasks[e] for e in order], trials, leave)
             cap = self.max_steps or max_steps_for_tasks(protocol)
             shared = _comparable(
                 settings(world=world, protocol=protocol, max_steps=cap, learner=learner)

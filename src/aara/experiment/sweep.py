@@ -360,8 +360,7 @@ def plan_sweep(
             name = None
         if name != study.name:
             raise SweepError(
-                f"{out} holds the sweep of study {name!r}, not {study.name!r}; "
-                "choose another --out"
+                f"{out} holds the sweep of study {name!r}, not {study.name!r}; choose another --out"
             )
     ids = {r.run_id for r in runs}
     strangers = sorted(set(present) - ids)
@@ -414,7 +413,8 @@ def _client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            dashboard_address=None,  # no dashboard; and the scheduler's HTTP routes
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # on a free local port
             silence_logs=logging.ERROR,
         )
     try:
