@@ -340,6 +340,7 @@ def test_a_killed_worker_is_retried_and_the_sweep_finishes(client, reference, tm
         tmp_path / "s",
         client=client,
         progress=False,
+        figures=False,
         echo=lambda s: None,
         _fault={"kind": "exit", "marker": str(marker), "after_s": 0.3},
     )
@@ -357,6 +358,7 @@ def test_a_failed_run_is_recorded_then_resume_makes_only_it(client, reference, t
         client=client,
         retries=0,
         progress=False,
+        figures=False,
         echo=lambda s: None,
         _fault=fault,
     )
@@ -366,7 +368,13 @@ def test_a_failed_run_is_recorded_then_resume_makes_only_it(client, reference, t
     assert set(read_table(out)["run_id"]) == set(read_table(reference)["run_id"]) - {failed}
     lines: list[str] = []
     again = sweep(
-        parse_study(TINY), out, client=client, resume=True, progress=False, echo=lines.append
+        parse_study(TINY),
+        out,
+        client=client,
+        resume=True,
+        progress=False,
+        figures=False,
+        echo=lines.append,
     )
     assert "3 finished before and kept, 1 to make" in lines[0]
     assert sorted(again["kept"]) == sorted(set(result["kept"]) | set(result["run_wall_time_s"]))
@@ -381,6 +389,7 @@ def test_a_failed_run_is_recorded_then_resume_makes_only_it(client, reference, t
         client=client,
         retries=1,
         progress=False,
+        figures=False,
         echo=lambda s: None,
         _fault={"kind": "raise", "marker": str(marker2)},
     )
@@ -399,9 +408,22 @@ def test_resume_after_the_sweep_was_killed_makes_only_what_is_missing(client, re
     (half / "summary.json").write_text(json.dumps(summary))
     kept = {r.name: (r / "summary.json").stat().st_mtime_ns for r in runs[2:]}
     with pytest.raises(RunExistsError, match="--resume"):
-        sweep(parse_study(TINY), out, client=client, progress=False, echo=lambda s: None)
+        sweep(
+            parse_study(TINY),
+            out,
+            client=client,
+            progress=False,
+            figures=False,
+            echo=lambda s: None,
+        )
     result = sweep(
-        parse_study(TINY), out, client=client, resume=True, progress=False, echo=lambda s: None
+        parse_study(TINY),
+        out,
+        client=client,
+        resume=True,
+        progress=False,
+        figures=False,
+        echo=lambda s: None,
     )
     assert sorted(result["kept"]) == sorted(kept)
     assert sorted(result["run_wall_time_s"]) == sorted(r.name for r in runs)

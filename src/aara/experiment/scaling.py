@@ -69,7 +69,10 @@ def bootstrap_ci(
         return float("nan"), float("nan")
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, x.size, size=(n, x.size))
-    stats = np.array([stat(x[i]) for i in idx])
+    if stat is np.mean:
+        stats = x[idx].mean(axis=1)
+    else:
+        stats = np.array([stat(x[i]) for i in idx])
     lo, hi = np.percentile(stats, [50 * (1 - level), 50 * (1 + level)])
     return float(lo), float(hi)
 
