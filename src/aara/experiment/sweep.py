@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -147,6 +148,27 @@ def _fail_once(fault: dict[str, Any] | None) -> threading.Timer | None:
     return timer
 
 
+def _undo_eager_trim() -> None:
+    """Undo Dask's ``MALLOC_TRIM_THRESHOLD_`` in this worker (glibc only).
+
+    A Dask nanny starts its worker with ``MALLOC_TRIM_THRESHOLD_=65536`` (to hand freed
+    memory back to the system at once); setting it turns off glibc's adaptive mmap
+    threshold, so every array over 128 KiB (the eye's images, every time-step) is
+    mapped and unmapped afresh: a run took 2-3x as long as in a plain process
+    (benchmarks/bench_sweep.py). The thresholds set here are glibc's adaptive maximum.
+    """
+    if "MALLOC_TRIM_THRESHOLD_" not in os.environ or not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(-3, 32 * 2**20)  # M_MMAP_THRESHOLD
+        libc.mallopt(-1, 64 * 2**20)  # M_TRIM_THRESHOLD
+    except (OSError, AttributeError):  # not glibc: nothing to undo
+        pass
+
+
 def _announce(run_id: str) -> None:
     try:
         from distributed import get_worker
@@ -170,6 +192,7 @@ def run_one(spec: RunSpec, folder: str | Path, fault: dict[str, Any] | None = No
         if run_state(folder).finished:
             return json.loads((folder / "summary.json").read_bytes())
         remove_run(folder)
+    _undo_eager_trim()
     timer = _fail_once(fault)
     _announce(spec.run_id)
     try:
