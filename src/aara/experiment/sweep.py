@@ -37,6 +37,7 @@ import os
 import sys
 import threading
 import time
+import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -652,13 +653,16 @@ def _run_all(
     try:
         client.subscribe_topic(TOPIC, bar.on_event)
         futures: dict[Any, RunSpec] = {}
+        # keys of this sweep only: two sweeps of the same runs into two folders on one
+        # scheduler are two sets of tasks (equal keys would be computed once)
+        token = uuid.uuid4().hex[:8]
         futures = {
             client.submit(
                 run_one,
                 spec,
                 str(out / "runs" / spec.run_id),
                 fault,
-                key=f"aara-run-{spec.run_id}",
+                key=f"aara-run-{spec.run_id}-{token}",
                 retries=retries,
                 pure=False,
             ): spec
