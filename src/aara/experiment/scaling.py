@@ -316,6 +316,7 @@ def draw_figures(summary: dict[str, Any], out: str | Path) -> list[Path]:
                         ha="center",
                         va="center",
                         fontsize=7,
+                        color="white" if cell["p"] > 0.6 else "black",
                     )
         im = ax.imshow(grid, vmin=0, vmax=1, cmap="Reds")
         ax.set_xticks(range(len(tasks)), tasks, fontsize=8)
