@@ -482,3 +482,37 @@ def test_the_slurm_cluster_of_the_docs_builds_its_job_script():
     finally:
         cluster.close()
     assert "#SBATCH" in script and "--nthreads 1" in script
+
+
+def test_the_run_of_n_tasks_begins_with_the_run_of_fewer(tmp_path):
+    """docs/scaling.md: one run of N tasks gives the figures of every N' <= N."""
+    from aara.experiment.sweep import run_one
+
+    study = parse_study(
+        TINY.replace("random = 2", 'list = [["E2", "E1"]]')
+        .replace("seeds = [0, 1]", "seeds = [5]")
+        .replace("max_steps = 120", "max_steps = 400\nn_tasks = [1, 2]")
+    )
+    one, two = study.runs()
+    assert (one.order, two.order) == (("E2",), ("E2", "E1"))
+    rows = {r.n_tasks: run_rows(r, run_one(r, tmp_path / r.run_id)) for r in (one, two)}
+    assert len(rows[2]) == 3
+    counts = ("np_positive", "np_negative", "unteachable", "trials", "steps", "learned")
+    assert [rows[1][0][k] for k in counts] == [rows[2][0][k] for k in counts]
+    assert rows[2][1]["reached"]  # the longer run went on
+
+
+def test_a_running_scheduler_by_its_address(client, reference, tmp_path):
+    address = client.scheduler.address  # the module's LocalCluster, as any scheduler
+    result = sweep(
+        parse_study(TINY),
+        tmp_path / "s",
+        scheduler=address,
+        progress=False,
+        figures=False,
+        echo=lambda s: None,
+    )
+    assert result["cluster"] == address and result["finished"] == 4
+    pd.testing.assert_frame_equal(read_table(tmp_path / "s"), read_table(reference))
+    with pytest.raises(ValueError, match="not both"):
+        sweep(parse_study(TINY), tmp_path / "t", scheduler=address, client=client)
