@@ -99,16 +99,22 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     n = cov["exact"] + cov["fallback"] + cov["missing"]
     t = summary["totals"]
-    print(f"run -> {out} ({summary['status']}): NPs {t['np_total']}, trials {t['trials']}, "
-          f"time-steps {t['steps']}")
+    print(
+        f"run -> {out} ({summary['status']}): NPs {t['np_total']}, trials {t['trials']}, "
+        f"time-steps {t['steps']}"
+    )
     for v in summary["visits"]:
-        print(f"  {v['env']}#{v['occurrence']}: NPs {v['np_positive'] + v['np_negative']}, "
-              f"trials {v['trials']}, learned {v.get('learned')}")
-    print(f"look-ups {n}: exact {cov['exact']} ({cov['exact'] / max(n, 1):.1%}), "
-          f"fallback {cov['fallback']} ({cov['fallback'] / max(n, 1):.1%}), "
-          f"missing {cov['missing']} ({cov['missing'] / max(n, 1):.1%}); "
-          f"distinct keys fallen back {len(cov['fallback_keys'])}, missing "
-          f"{len(cov['missing_keys'])}")
+        print(
+            f"  {v['env']}#{v['occurrence']}: NPs {v['np_positive'] + v['np_negative']}, "
+            f"trials {v['trials']}, learned {v.get('learned')}"
+        )
+    print(
+        f"look-ups {n}: exact {cov['exact']} ({cov['exact'] / max(n, 1):.1%}), "
+        f"fallback {cov['fallback']} ({cov['fallback'] / max(n, 1):.1%}), "
+        f"missing {cov['missing']} ({cov['missing'] / max(n, 1):.1%}); "
+        f"distinct keys fallen back {len(cov['fallback_keys'])}, missing "
+        f"{len(cov['missing_keys'])}"
+    )
     for kind in ("missing_keys", "fallback_keys"):
         items = sorted(cov[kind].items(), key=lambda kv: -kv[1])[: args.top]
         if items:

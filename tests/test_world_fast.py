@@ -188,3 +188,34 @@ def test_calibrate_refuses_a_folder_that_is_not_a_mujoco_record(tmp_path: Path) 
         build_calibration([tmp_path])
     with pytest.raises(CalibrationError, match="no record folders"):
         build_calibration([])
+
+
+def test_extend_calibration_adds_only_the_states_the_base_lacks(shipped: Calibration) -> None:
+    from aara.world.calibration import extend_calibration
+
+    kept, other = "green|POS1|at:POS1|open", "green|POS3|at:POS1|open"
+    base = Calibration(
+        eye={k: v for k, v in shipped.eye.items() if k != other},
+        eye_n={k: n for k, n in shipped.eye_n.items() if k != other},
+        proprio=dict(shipped.proprio),
+        timings={"arm": {}, "hand": dict(shipped.timings["hand"]), "roll": {}},
+        provenance=dict(shipped.provenance),
+    )
+    changed = {k: v + 1 for k, v in shipped.eye.items()}  # every state differs in extra
+    extra = Calibration(
+        eye=changed,
+        eye_n=dict(shipped.eye_n),
+        proprio={k: v * 0 for k, v in shipped.proprio.items()},
+        timings=shipped.timings,
+        provenance={**shipped.provenance, "records": [{"folder": "x"}]},
+    )
+    got = extend_calibration(base, extra)
+    assert np.array_equal(got.eye[kept], shipped.eye[kept])  # base's value kept
+    assert np.array_equal(got.eye[other], shipped.eye[other] + 1)  # extra's new state added
+    assert all(np.array_equal(got.proprio[k], shipped.proprio[k]) for k in shipped.proprio)
+    assert got.timings["arm"] == shipped.timings["arm"]  # base had none: all added
+    assert got.timings["hand"] == shipped.timings["hand"]
+    assert got.provenance["records"][-1] == {"folder": "x", "new states only": True}
+    assert len(got.provenance["records"]) == len(shipped.provenance["records"]) + 1
+    with pytest.raises(CalibrationError, match="formats"):
+        extend_calibration(base, Calibration({}, {}, {}, {}, {"format": -1}))

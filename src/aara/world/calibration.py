@@ -430,6 +430,34 @@ def build_calibration(folders: Iterable[str | Path]) -> Calibration:
     )
 
 
+def extend_calibration(base: Calibration, extra: Calibration) -> Calibration:
+    """``base`` with the states only ``extra`` has: every eye state, hand state, arm move,
+    hand timing and roll of ``extra`` whose key ``base`` lacks is added; a key both have
+    keeps ``base``'s value (so what ``base``'s records visit looks and times the same).
+
+    ``provenance`` lists ``base``'s records, then ``extra``'s with ``"new states only"``.
+    """
+    if base.provenance.get("format") != extra.provenance.get("format"):
+        raise CalibrationError(
+            f"extend_calibration: tables of formats {base.provenance.get('format')!r} and "
+            f"{extra.provenance.get('format')!r}"
+        )
+    timings = {part: {**extra.timings.get(part, {}), **base.timings[part]} for part in base.timings}
+    added = [{**r, "new states only": True} for r in extra.provenance.get("records", [])]
+    return Calibration(
+        eye={**extra.eye, **base.eye},
+        eye_n={**extra.eye_n, **base.eye_n},
+        proprio={**extra.proprio, **base.proprio},
+        timings=timings,
+        provenance={
+            **base.provenance,
+            "records": [*base.provenance.get("records", []), *added],
+            "method": base.provenance.get("method", "")
+            + "; the records marked 'new states only' add the states the others lack",
+        },
+    )
+
+
 def _timings(samples: dict[str, list]) -> dict[str, Any]:
     arm: dict[str, list[int]] = {}
     hand: dict[str, list[int]] = {}
@@ -467,11 +495,22 @@ def main(argv: list[str] | None = None) -> int:
         help="run folders of MuJoCo runs (each with config.json and steps/)",
     )
     ap.add_argument(
+        "--add-from",
+        dest="extra",
+        nargs="+",
+        default=[],
+        metavar="RUN_FOLDER",
+        help="more MuJoCo run folders that only add the states the --from records lack "
+        "(a state both have keeps the --from records' value)",
+    )
+    ap.add_argument(
         "--out", default=None, help=f"where to write the table (default: {default_path()})"
     )
     args = ap.parse_args(argv)
     try:
         cal = build_calibration(args.folders)
+        if args.extra:
+            cal = extend_calibration(cal, build_calibration(args.extra))
     except CalibrationError as exc:
         ap.exit(2, f"aara calibrate: {exc}\n")
     out = Path(args.out) if args.out else default_path()
@@ -480,6 +519,7 @@ def main(argv: list[str] | None = None) -> int:
     steps = sum(r["steps"] for r in cal.provenance["records"])
     print(
         f"{out}: {len(cal.eye)} eye states, {len(cal.proprio)} hand states, "
-        f"{len(cal.timings['arm'])} arm moves, from {len(args.folders)} records ({steps} steps)"
+        f"{len(cal.timings['arm'])} arm moves, from {len(args.folders) + len(args.extra)} "
+        f"records ({steps} steps)"
     )
     return 0
