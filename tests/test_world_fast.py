@@ -131,7 +131,9 @@ def test_an_unknown_state_falls_back_and_is_counted(shipped: Calibration) -> Non
     w = FastTabletop(cal)
     w.reset(layout={"green": "POS1"})
     used, how = w.lookup("green|POS1|at:POS5|open")
-    assert how == "fallback" and used is not None and used.startswith("green|POS1|")
+    assert how == "fallback" and used is not None and used.split("|")[1] == "POS1"
+    if "blue|POS1|at:POS5|open" in cal.eye:  # the same state in the other colour is nearest
+        assert used == "blue|POS1|at:POS5|open"
     w.observe()
     cov = w.coverage()
     assert cov["fallback"] >= 1
