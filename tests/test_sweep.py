@@ -468,6 +468,17 @@ def test_the_shipped_default_study_reads():
     assert len(study.runs()) >= 10
 
 
+def test_the_shipped_family_study_reads():
+    from aara.experiment.study import DEFAULT_STUDY, load_study
+    from aara.tutor.taskfile import FAMILY
+
+    study = load_study(DEFAULT_STUDY.with_name("family.toml"))
+    assert study.worlds == ("fast",) and set(study.tasks) == set(FAMILY)
+    runs = study.runs()
+    assert len(runs) == 12 and {r.n_tasks for r in runs} == {len(FAMILY)}
+    assert {r.learner for r in runs} == {"aara", "aara-multiplicative"}
+
+
 def test_the_slurm_cluster_of_the_docs_builds_its_job_script():
     jobqueue = pytest.importorskip("dask_jobqueue")
     cluster = jobqueue.SLURMCluster(
