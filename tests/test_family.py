@@ -252,6 +252,22 @@ def test_a_put_down_task_is_learned_end_to_end_abstract(tmp_path: Path, capsys) 
     assert set(steps["green_where"]) <= {"POS1", "held", "rolling", "POS6"}
 
 
+@pytest.mark.slow
+def test_a_put_down_task_is_learned_end_to_end_mujoco(tmp_path: Path) -> None:
+    """On the simulated iCub (seed 0 learns it in 6 trials, 26 NPs, about 530 steps): the
+    arm carries green from POS1 to POS6 and the hand lets go there, and it rests there."""
+    out = tmp_path / "run"
+    argv = ["demo", "--world", "mujoco", "--seed", "0", "--tasks", "green-to-POS6"]
+    argv += ["--protocol", "green-to-POS6", "--max-trials", "12"]
+    assert main([*argv, "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    (visit,) = summary["visits"]
+    assert visit["env"] == "green-to-POS6" and visit["learned"]
+    assert visit["np_positive"] + visit["np_negative"] > 0
+    steps = pd.concat(pd.read_parquet(p) for p in sorted((out / "steps").glob("*.parquet")))
+    assert (steps["green_where"] == "POS6").sum() >= 4 * 5  # put down there in 4 trials
+
+
 def test_compare_takes_the_tasks(tmp_path: Path) -> None:
     tasks = load_tasks("E1,green-to-POS6")
     protocol = Protocol.parse("green-to-POS6", max_trials=3, leave_after=3, tasks=tasks)
