@@ -372,7 +372,7 @@ def build_calibration(folders: Iterable[str | Path]) -> Calibration:
         No folder, a folder that is not a MuJoCo record, or a record whose eye is not the
         320 x 240 one (an element that is not a whole number of pixels of 400).
     """
-    from aara import __version__
+    from importlib.metadata import version  # not ``aara.__version__``: aara imports the model
 
     folders = [Path(f) for f in folders]
     if not folders:
@@ -423,7 +423,7 @@ def build_calibration(folders: Iterable[str | Path]) -> Calibration:
         timings=_timings(samples),
         provenance={
             "records": records,
-            "aara": __version__,
+            "aara": version("aara"),
             "method": "element-wise median of the recorded p per state key",
             "format": FORMAT,
         },
