@@ -103,7 +103,7 @@ _IK = postures_mod.IKResult("POS1", (1.0,) * 7, 0.1, 0.2, None, ())
 def stand_ins():
     mp = pytest.MonkeyPatch()
     mp.setattr(run_mod, "Experiment", _ShortExperiment)
-    mp.setattr(run_mod, "make_world", lambda name, **kw: AbstractTabletop())
+    mp.setattr(run_mod, "make_world", lambda name, *a, **kw: AbstractTabletop())
     mp.setattr(run_mod, "versions", lambda: {})
     mp.setattr(figures_mod, "figure5", _figure)
     mp.setattr(aggregate_mod, "ProcessPoolExecutor", _InlineExecutor)

@@ -47,13 +47,25 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def _ephemeral_low() -> int:
+    """The lowest port the kernel hands out to ``bind(0)`` (Linux: 32768)."""
+    try:
+        return int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32_768
+
+
 def server_port() -> int:
     """A free port for a name server, far from other tests' servers: a name server hands
     its ports out upward from its own, so two networks (pytest-xdist workers) whose
-    servers sat on neighbouring ports would hand out the same ones."""
+    servers sat on neighbouring ports would hand out the same ones. It is drawn below the
+    kernel's ephemeral range, so that the ports the name server hands out are not taken
+    meanwhile by a ``bind(0)`` elsewhere (a Dask cluster of the sweep tests, an HTTP
+    server): that made a port of the fake board fail with "address conflict"."""
     rng = random.Random(os.getpid() ^ time.monotonic_ns())
+    top = max(_ephemeral_low() - 1_000, 11_000)
     for _ in range(100):
-        port = rng.randrange(20_000, 60_000, 500)
+        port = rng.randrange(10_000, top, 500)
         with socket.socket() as s:
             try:
                 s.bind(("127.0.0.1", port))
