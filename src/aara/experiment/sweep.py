@@ -45,22 +45,16 @@ from typing import Any
 from aara.atomic import atomic_write
 from aara.experiment.records.base import (
     LOCK_NAME,
-    NotARunFolderError,
-    RunExistsError,
     RunFolderError,
-    RunInUseError,
     write_json_atomic,
 )
 from aara.experiment.records.folders import (
-    _holder_text,
     _is_temp,
     _listing,
-    check_run_folder,
     claim_folder,
     foreign_entries,
     remove_run,
 )
-from aara.experiment.records.lock import lock_holder
 from aara.experiment.records.reader import run_state
 from aara.experiment.study import RunSpec, Study, visit_roles
 
@@ -350,63 +344,40 @@ def plan_sweep(
     RunFolderError
         ``resume``: a finished run was made with other settings (names the field).
     """
-    from aara.experiment.aggregate import check_settings
+    from aara.experiment.aggregate import plan_runs
 
     out = Path(out)
-    if not out.exists():
-        check_run_folder(out)  # a parent that is a file
-        return list(runs), []
-    if not out.is_dir():
-        raise NotARunFolderError(f"{out} is a file, not a sweep's folder")
-    present, foreign = _entries(out)
-    if foreign:
-        raise NotARunFolderError(
-            f"{out} is not a sweep's folder (it holds {_listing(foreign)}); "
-            "refusing to write into it"
-        )
-    for folder in [out, *present.values()]:
-        holder = lock_holder(folder)
-        if holder is not None:
-            raise RunInUseError(f"{folder} is being written by {_holder_text(holder)}")
-    if not any(e.name != LOCK_NAME for e in out.iterdir()):
-        return list(runs), []
-    if not resume:
-        what = _listing(sorted(e.name for e in out.iterdir() if e.name != LOCK_NAME))
-        raise RunExistsError(
-            f"{out} already holds a sweep ({what}); pass --resume to finish it, "
-            "or choose another --out"
-        )
-    plan = out / "plan.json"
-    if plan.is_file():
-        try:
-            name = json.loads(plan.read_bytes()).get("study")
-        except (OSError, ValueError, AttributeError):
-            name = None
-        if name != study.name:
+    by_id = {r.run_id: r for r in runs}
+    make, keep = plan_runs(
+        out,
+        list(by_id),
+        _entries,
+        lambda run_id: by_id[run_id].settings,
+        folder_kind="a sweep's folder",
+        exists="already holds a sweep ({what}); pass --resume to finish it, or choose "
+        "another --out",
+        hint="or choose another --out",
+        resume=resume,
+    )
+    if out.is_dir():  # resuming: the folder must hold this study's sweep, not another's
+        plan = out / "plan.json"
+        if plan.is_file():
+            try:
+                name = json.loads(plan.read_bytes()).get("study")
+            except (OSError, ValueError, AttributeError):
+                name = None
+            if name != study.name:
+                raise SweepError(
+                    f"{out} holds the sweep of study {name!r}, not {study.name!r}; "
+                    "choose another --out"
+                )
+        strangers = sorted(set(_entries(out)[0]) - set(by_id))
+        if strangers:
             raise SweepError(
-                f"{out} holds the sweep of study {name!r}, not {study.name!r}; choose another --out"
+                f"{out} holds runs that are not of this study's grid ({_listing(strangers)}): "
+                "the study file changed; choose another --out"
             )
-    ids = {r.run_id for r in runs}
-    strangers = sorted(set(present) - ids)
-    if strangers:
-        raise SweepError(
-            f"{out} holds runs that are not of this study's grid ({_listing(strangers)}): "
-            "the study file changed; choose another --out"
-        )
-    keep, make = [], []
-    for spec in runs:
-        folder = present.get(spec.run_id)
-        if folder is None or not run_state(folder).finished:
-            make.append(spec)
-            continue
-        try:
-            config = json.loads((folder / "config.json").read_bytes())
-        except (OSError, ValueError):
-            make.append(spec)
-            continue
-        check_settings(folder, config, spec.settings, "or choose another --out")
-        keep.append(spec)
-    return make, keep
+    return [by_id[i] for i in make], [by_id[i] for i in keep]
 
 
 def _summary_of(folder: Path) -> dict[str, Any] | None:
