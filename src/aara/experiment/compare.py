@@ -171,6 +171,21 @@ def axes_of(configs: Sequence[Configuration]) -> tuple[str, ...]:
 
 
 # --------------------------------------------------------------------------- options
+def _names(text: str, valid: Sequence[str], what: str, plural: str, expected: str) -> list[str]:
+    """``text``'s comma-separated names of ``valid``, each once (a ``ValueError`` names
+    the first bad one: ``what``, ``plural`` and ``expected`` word the messages)."""
+    names = [n.strip() for n in text.split(",")]
+    if not text.strip() or any(not n for n in names):
+        raise ValueError(f"expected {expected}, got {text!r}")
+    unknown = [n for n in names if n not in valid]
+    if unknown:
+        raise ValueError(f"unknown {what} {unknown[0]!r}; {plural} are {', '.join(valid)}")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"{what} {twice[0]!r} is named twice")
+    return names
+
+
 def parse_learners(text: str) -> list[str]:
     """``"aara,tamer"`` → ``["aara", "tamer"]``: names of :data:`NAMES`, each once.
 
@@ -179,16 +194,7 @@ def parse_learners(text: str) -> list[str]:
     ValueError
         An empty list, an unknown name, or a name twice.
     """
-    names = [n.strip() for n in text.split(",")]
-    if not text.strip() or any(not n for n in names):
-        raise ValueError(f"expected learners like aara,tamer, got {text!r}")
-    unknown = [n for n in names if n not in NAMES]
-    if unknown:
-        raise ValueError(f"unknown learner {unknown[0]!r}; learners are {', '.join(NAMES)}")
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise ValueError(f"learner {twice[0]!r} is named twice")
-    return names
+    return _names(text, NAMES, "learner", "learners", "learners like aara,tamer")
 
 
 def parse_tutors(text: str) -> list[str]:
@@ -200,18 +206,9 @@ def parse_tutors(text: str) -> list[str]:
     ValueError
         An empty list, an unknown name (the message lists the presets), or a name twice.
     """
-    names = [n.strip() for n in text.split(",")]
-    if not text.strip() or any(not n for n in names):
-        raise ValueError(f"expected tutor presets like at-start,paper, got {text!r}")
-    unknown = [n for n in names if n not in TUTOR_PRESETS]
-    if unknown:
-        raise ValueError(
-            f"unknown tutor preset {unknown[0]!r}; presets are {', '.join(TUTOR_PRESETS)}"
-        )
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise ValueError(f"tutor preset {twice[0]!r} is named twice")
-    return names
+    return _names(
+        text, tuple(TUTOR_PRESETS), "tutor preset", "presets", "tutor presets like at-start,paper"
+    )
 
 
 def parse_scenes(text: str) -> list[str]:
@@ -223,16 +220,7 @@ def parse_scenes(text: str) -> list[str]:
     ValueError
         An empty list, an unknown name (the message lists the scenes), or a name twice.
     """
-    names = [n.strip() for n in text.split(",")]
-    if not text.strip() or any(not n for n in names):
-        raise ValueError(f"expected scenes like default,hidden-carry, got {text!r}")
-    unknown = [n for n in names if n not in SCENES]
-    if unknown:
-        raise ValueError(f"unknown scene {unknown[0]!r}; scenes are {', '.join(SCENES)}")
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise ValueError(f"scene {twice[0]!r} is named twice")
-    return names
+    return _names(text, tuple(SCENES), "scene", "scenes", "scenes like default,hidden-carry")
 
 
 def check_scenes(world: str, scenes: Sequence[str]) -> None:
