@@ -193,7 +193,9 @@ class AbstractTabletop(Embodiment):
             hand_velocity=np.array([self.hand_v]),
         )
 
-    def scene(self) -> SceneState:
+    def _ball_states(self) -> dict[str, BallState]:
+        """Each ball as a person sees it: a held one where the arm is nearest, the others
+        at their place's nominal position."""
         balls = {}
         for name, b in self.balls.items():
             if b.where == "held":
@@ -203,6 +205,10 @@ class AbstractTabletop(Embodiment):
             balls[name] = BallState(
                 name=name, position=pos, where=b.where, speed=0.5 if b.where == "rolling" else 0.0
             )
+        return balls
+
+    def scene(self) -> SceneState:
+        balls = self._ball_states()
         moving = self.hand_v != 0.0
         if moving:
             hand_state = "moving"

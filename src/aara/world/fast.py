@@ -33,14 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
-from aara.world.abstract import POSITIONS, AbstractTabletop
+from aara.world.abstract import AbstractTabletop
 from aara.world.base import (
     ARM_POSTURES,
     BALLS,
     DT,
     HAND_STATES,
     ArmState,
-    BallState,
     HandState,
     Observation,
     SceneState,
@@ -348,15 +347,7 @@ class FastTabletop(AbstractTabletop):
         return obs.p.copy()
 
     def scene(self) -> SceneState:
-        balls = {}
-        for name, b in self.balls.items():
-            if b.where == "held":
-                pos = POSITIONS[self._arm_nearest()]
-            else:
-                pos = POSITIONS.get(b.where, POSITIONS["POS2"])
-            balls[name] = BallState(
-                name=name, position=pos, where=b.where, speed=0.5 if b.where == "rolling" else 0.0
-            )
+        balls = self._ball_states()
         state = "moving" if self.hand_moving else self.hand_target
         return SceneState(
             time=self.t * DT,
