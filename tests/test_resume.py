@@ -207,3 +207,30 @@ def test_ctrl_c_stops_every_seed_at_once_and_says_where(tmp_path) -> None:
             assert agg["incomplete"][str(s)] == rec.describe()
         else:  # the queued seeds were not started after Ctrl-C
             assert agg["incomplete"][str(s)] == "not run"
+
+
+def test_resume_runs_a_finished_seed_again_when_its_records_are_damaged(
+    reference, tmp_path, capsys
+) -> None:
+    import shutil
+
+    out = tmp_path / "seeds"
+    shutil.copytree(reference, out)
+    events = out / "seed-1" / "events.jsonl"
+    lines = events.read_text().splitlines(keepends=True)
+    events.write_text(
+        "".join(lines[:3]) + lines[3][: len(lines[3]) // 2] + "\n" + "".join(lines[4:])
+    )
+    assert run_state(out / "seed-1").finished and load_run(out / "seed-1").problems
+    intact = {p: p.stat().st_mtime_ns for p in (out / "seed-0").rglob("*") if p.is_file()}
+
+    assert main(["run", *ARGS, "--seeds", "0-2", "--jobs", "1", "--out", str(out), "--resume"]) == 0
+    text = capsys.readouterr().out
+    assert "seed 0: finished before, kept" in text and "seed 2: finished before, kept" in text
+    assert "seed 1: finished before, kept" not in text
+    assert f"{out / 'seed-1'}: finished, but its records are damaged (" in text
+    assert "it is run again" in text
+    assert {p: p.stat().st_mtime_ns for p in intact} == intact  # the intact seed untouched
+    assert load_run(out / "seed-1").problems == []
+    assert_same_seed(out / "seed-1", reference / "seed-1")
+    assert _aggregate(out) == _aggregate(reference)

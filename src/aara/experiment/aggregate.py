@@ -48,6 +48,7 @@ from aara.experiment.records.lock import (
 from aara.experiment.records.reader import (
     _read_summary,
     _short,
+    load_run,
     run_state,
 )
 
@@ -226,9 +227,12 @@ def plan_seeds(
     shared: dict[str, Any],
     overwrite: bool = False,
     resume: bool = False,
+    note: Callable[[str], None] | None = None,
 ) -> tuple[list[int], list[int]]:
     """Check, without touching anything, that ``seeds`` can be run into ``out``; returns
-    the seeds to run and those kept (``resume``: finished runs with the same settings).
+    the seeds to run and those kept (``resume``: finished runs with the same settings and
+    intact records; ``note`` is told of a finished run whose records are damaged, which
+    is run again).
 
     Raises
     ------
@@ -254,6 +258,7 @@ def plan_seeds(
         hint="or pass --overwrite",
         overwrite=overwrite,
         resume=resume,
+        note=note,
     )
 
 
@@ -268,9 +273,15 @@ def plan_runs(
     hint: str,
     overwrite: bool = False,
     resume: bool = False,
+    note: Callable[[str], None] | None = None,
 ) -> tuple[list[Any], list[Any]]:
     """Check, without touching anything, that the runs ``wanted`` (keys: seeds, or
     (learner, seed)) can be made in ``out``; returns the keys to run and those kept.
+
+    A run is kept only if it finished with the settings wanted and its records read back
+    whole (:func:`~aara.experiment.records.reader.load_run` finds no problem: no damaged
+    line, no missing time-step); a finished run with damaged records is run again, and
+    ``note`` (if given) is told which and why.
 
     ``entries(out)`` gives the run folders present by key and every entry that does not
     belong; ``settings(key)`` the settings a kept run must have been made with;
@@ -312,6 +323,16 @@ def plan_runs(
             run.append(key)
             continue
         check_settings(folder, config, settings(key), hint)
+        problems = load_run(folder).problems
+        if problems:
+            if note is not None:
+                more = f" and {len(problems) - 1} more" if len(problems) > 1 else ""
+                note(
+                    f"{folder}: finished, but its records are damaged ({problems[0]}{more}); "
+                    "it is run again"
+                )
+            run.append(key)
+            continue
         keep.append(key)
     return run, keep
 
@@ -389,7 +410,7 @@ def run_seeds(
         raise ValueError("overwrite and resume exclude each other")
     out = Path(out)
     shared = _comparable(settings(**{k: kwargs[k] for k in SETTINGS if k in kwargs}))
-    to_run, kept = plan_seeds(out, seeds, shared, overwrite=overwrite, resume=resume)
+    to_run, kept = plan_seeds(out, seeds, shared, overwrite=overwrite, resume=resume, note=echo)
 
     def prepare(folder: Path) -> None:
         if overwrite:

@@ -311,10 +311,12 @@ def plan_compare(
     shared: dict[str, dict[str, Any]],
     resume: bool = False,
     overwrite: bool = False,
+    note: Callable[[str], None] | None = None,
 ) -> tuple[list[tuple[str, int]], list[tuple[str, int]]]:
     """Check, without touching anything, that the comparison can be made in ``out``;
     returns the (label, seed) runs to make and those kept (``resume``: finished with
-    the same settings, ``shared[label]``; ``overwrite``: none kept, all made again).
+    the same settings, ``shared[label]``, and intact records: ``note`` is told of a
+    damaged one, which is made again; ``overwrite``: none kept, all made again).
     ``labels`` are the configurations' (:meth:`Configuration.label`; learners' names
     when only learners are compared).
 
@@ -347,6 +349,7 @@ def plan_compare(
         hint="or pass --overwrite, or choose another --out",
         resume=resume,
         overwrite=overwrite,
+        note=note,
     )
 
 
@@ -466,7 +469,7 @@ def compare(
     shared = shared_settings(configs, axes, **run_kwargs)
     out = Path(out)
     to_run, kept = plan_compare(
-        out, list(by_label), seeds, shared, resume=resume, overwrite=overwrite
+        out, list(by_label), seeds, shared, resume=resume, overwrite=overwrite, note=echo
     )
 
     def prepare(folder: Path) -> None:
