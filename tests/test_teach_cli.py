@@ -4,6 +4,7 @@ never a traceback; a malformed ``--load`` file is refused before anything starts
 from __future__ import annotations
 
 import io
+import os
 import subprocess
 import sys
 import zipfile
@@ -161,3 +162,28 @@ def test_a_token_is_needed_off_loopback_or_when_given() -> None:
 def test_the_recorded_command_line_leaves_the_token_out() -> None:
     argv = ["--token", "T" * 16, "--port", "0", "--token=" + "U" * 16]
     assert _without_token(argv) == ["--token", "***", "--port", "0", "--token=***"]
+
+
+def test_the_token_can_come_from_the_environment_out_of_the_process_list(tmp_path) -> None:
+    from aara.teach.server import TOKEN_ENV, given_token
+
+    assert given_token(None, {}) is None
+    assert given_token(None, {TOKEN_ENV: "E" * 16}) == "E" * 16
+    assert given_token("O" * 16, {TOKEN_ENV: "E" * 16}) == "O" * 16  # the option wins
+    for bad in ("", "short", "x" * 257, "has space in it!!", "é" * 16):
+        with pytest.raises(ValueError, match=TOKEN_ENV):
+            given_token(None, {TOKEN_ENV: bad})
+    # a bad one in the environment: refused in one line, before anything is made
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "aara.cli", "teach", "--world", "abstract", "--port", "0",
+         "--out", str(out)],
+        capture_output=True, text=True, timeout=120, cwd=tmp_path,
+        env={**os.environ, TOKEN_ENV: "short"},
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        f"error: {TOKEN_ENV}: a token is 16..256 characters of letters, digits and . _ ~ - "
+        "(it has 5 characters)"
+    ]
+    assert not out.exists()

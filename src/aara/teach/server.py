@@ -36,6 +36,7 @@ import contextlib
 import hmac
 import ipaddress
 import json
+import os
 import re
 import secrets
 import signal
@@ -43,6 +44,7 @@ import socket
 import sys
 import threading
 import traceback
+from collections.abc import Mapping
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
@@ -529,8 +531,10 @@ def _host(text: str) -> str:
     return name
 
 
-#: What a token given with ``--token`` may be made of.
+#: What a token given with ``--token`` (or ``AARA_TEACH_TOKEN``) may be made of.
 TOKEN_PATTERN = re.compile(r"[A-Za-z0-9._~-]{16,256}")
+#: The environment variable that gives the token without showing it in the process list.
+TOKEN_ENV = "AARA_TEACH_TOKEN"
 
 
 def _token(text: str) -> str:
@@ -573,9 +577,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--token",
         type=_token,
-        help="the token the page needs (16..256 of A-Z a-z 0-9 . _ ~ -); default: a new "
-        "random one when --host is not this machine's, none otherwise. Note that other "
-        "users of this machine can see a command line's options",
+        help="the token the page needs (16..256 of A-Z a-z 0-9 . _ ~ -); default: the "
+        f"environment variable {TOKEN_ENV} if set, else a new random one when --host is "
+        "not this machine's, none otherwise. Other users of this machine can see a "
+        f"command line's options, not another user's environment: prefer {TOKEN_ENV}",
     )
     ap.add_argument(
         "--load", metavar="MODEL", help="go on teaching a model saved before (.npz, any path)"
@@ -643,6 +648,29 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def given_token(option: str | None, environ: Mapping[str, str]) -> str | None:
+    """The token the user gave: ``--token`` (``option``, checked by the parser) if any,
+    else the environment variable :data:`TOKEN_ENV` (not shown in the process list), else
+    None.
+
+    Raises
+    ------
+    ValueError
+        :data:`TOKEN_ENV` is set to something that is not a token (:data:`TOKEN_PATTERN`).
+    """
+    if option is not None:
+        return option
+    value = environ.get(TOKEN_ENV)
+    if value is None:
+        return None
+    if not TOKEN_PATTERN.fullmatch(value):
+        raise ValueError(
+            f"{TOKEN_ENV}: a token is 16..256 characters of letters, digits and . _ ~ - "
+            f"(it has {len(value)} characters)"
+        )
+    return value
+
+
 def serving_token(host: str, given: str | None = None) -> str | None:
     """The token a server on ``host`` needs: ``given`` if any, else a new random one
     (:func:`secrets.token_urlsafe`) off loopback, else None (this machine only: no token,
@@ -684,7 +712,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {_MISSING_EXTRA}", file=sys.stderr)
         return 2
     local = _is_loopback(args.host)
-    token = serving_token(args.host, args.token)
+    try:
+        given = given_token(args.token, os.environ)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    token = serving_token(args.host, given)
     if not local:
         print(
             f"WARNING: serving on {args.host}, not this machine only: anyone who can reach "
