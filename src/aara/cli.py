@@ -198,6 +198,25 @@ def _paper_args(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="safety cap on the run's time-steps (default 60000)",
     )
+    p.add_argument(
+        "--calibration",
+        type=_calibration_arg,
+        default=None,
+        metavar="NAME|FILE",
+        help="the fast world's calibration table: default or family (docs/fast-world.md), "
+        "or a file of aara calibrate; recorded in config.json (default: the default table)",
+    )
+
+
+def _calibration_arg(text: str) -> str:
+    """``--calibration``: a shipped table's name or an existing table file."""
+    from aara.world.calibration import CalibrationError, resolve_calibration
+
+    try:
+        resolve_calibration(text)
+    except CalibrationError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 class UsageError(Exception):
@@ -266,7 +285,14 @@ def _build_kwargs(args: argparse.Namespace) -> dict:
         "max_steps": args.max_steps,
         "scene": _scene_of(args),
         "tutor": args.tutor,
+        "calibration": _calibration_of(args),
     }
+
+
+def _calibration_of(args: argparse.Namespace) -> str | None:
+    if args.calibration is not None and args.world != "fast":
+        raise UsageError("argument --calibration: is the fast world's; only with --world fast")
+    return args.calibration
 
 
 def _scene_arg(p: argparse.ArgumentParser) -> None:

@@ -49,15 +49,20 @@ TUTOR_DELAY: dict[str, dict[str, float]] = {
 }
 
 
-def make_world(name: str, scene: str = "default", **mujoco_options: Any) -> Embodiment:
+def make_world(
+    name: str, scene: str = "default", calibration: str | Path | None = None, **mujoco_options: Any
+) -> Embodiment:
     """The embedded worlds: ``"mujoco"`` (the simulated iCub; default) or ``"abstract"``.
 
     ``scene`` names a scene of :data:`aara.world.mujoco_scene.SCENES` (the MuJoCo world
     only: the abstract world has one table, and refuses any scene but ``"default"``);
+    ``calibration`` is the fast world's table (a name of
+    :data:`aara.world.calibration.CALIBRATIONS` or a file; None: its own choice);
     ``mujoco_options`` go to :class:`~aara.world.mujoco_world.MujocoTabletop` (e.g.
     ``scene_size``).
     """
     check_scene(name, scene)
+    check_calibration(name, calibration)
     if name == "mujoco":
         from aara.world.mujoco_world import MujocoTabletop
 
@@ -71,7 +76,7 @@ def make_world(name: str, scene: str = "default", **mujoco_options: Any) -> Embo
     if name == "fast":  # the abstract table's rules, MuJoCo's eye and timings
         from aara.world.fast import FastTabletop
 
-        return FastTabletop()
+        return FastTabletop(calibration)
     raise ValueError(f"unknown world {name!r}; expected one of {WORLDS}")
 
 
@@ -89,6 +94,15 @@ def check_scene(world: str, scene: str) -> None:
     if world != "mujoco" and scene != "default":
         raise ValueError(
             f"scene {scene!r} is a scene of the MuJoCo world; the {world} world has only 'default'"
+        )
+
+
+def check_calibration(world: str, calibration: str | Path | None) -> None:
+    """A ``ValueError`` if a ``calibration`` is given for a world but the fast one."""
+    if calibration is not None and world != "fast":
+        raise ValueError(
+            f"calibration {str(calibration)!r} is the fast world's table; the {world} world "
+            "has none"
         )
 
 
@@ -187,26 +201,31 @@ def settings(
     learner_params: dict[str, Any] | None = None,
     scene: str = "default",
     tutor: str = DEFAULT_PRESET,
+    calibration: str | Path | None = None,
 ) -> dict[str, Any]:
     """What, besides the seed, decides a run's results: the fields of ``config.json`` that
     runs of one experiment share (``aara run --resume`` and ``aara compare --resume``
     check them). A record without ``"learner"`` (made before there was a choice) is AARA's;
     one without ``"tasks"`` (made before tasks were files) taught the shipped E1, E2, E3;
     one without ``"scene"`` (made before there were scenes) ran on ``"default"``; one
-    whose ``"tutor"`` has no ``"preset"`` (made before presets) ran ``at-start``.
+    whose ``"tutor"`` has no ``"preset"`` (made before presets) ran ``at-start``. The fast
+    world's have ``"calibration"`` (:func:`aara.world.calibration.calibration_record`: the
+    table's name or file and digest; None, and absent from ``config.json``, for none given).
 
     Raises
     ------
     ValueError
         See :func:`resolve_learner`; a scene not of ``world`` (:func:`check_scene`); an
-        unknown ``tutor`` preset.
+        unknown ``tutor`` preset; a ``calibration`` off the fast world, or not a shipped
+        table's name nor a file.
     """
     check_scene(world, scene)
+    check_calibration(world, calibration)
     preset = tutor_preset(tutor)
     name, full = resolve_learner(learner, params, learner_params)
     timing = timing or TutorTiming()
     protocol = protocol or Protocol.paper()
-    return {
+    out = {
         "world": world,
         "scene": scene,
         "learner": name,
@@ -216,6 +235,11 @@ def settings(
         "tasks": protocol.tasks_record(),
         "max_steps": max_steps,
     }
+    if world == "fast":
+        from aara.world.calibration import calibration_record
+
+        out["calibration"] = calibration_record(calibration)
+    return out
 
 
 def run_experiment(
@@ -233,6 +257,7 @@ def run_experiment(
     learner_params: dict[str, Any] | None = None,
     scene: str = "default",
     tutor: str = DEFAULT_PRESET,
+    calibration: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run the paper's experiment (or ``protocol``) with ``seed``; returns the summary.
 
@@ -254,6 +279,10 @@ def run_experiment(
     tutor : str
         The scripted tutor's reward preset, a name of
         :data:`aara.tutor.policy.TUTOR_PRESETS` (default ``"at-start"``).
+    calibration : str or path, optional
+        The fast world's table: a name of :data:`aara.world.calibration.CALIBRATIONS` or a
+        file (default None: ``AARA_FAST_CALIBRATION``, else the default table); recorded
+        in ``config.json`` as ``"calibration"`` (:func:`settings`) when given.
 
     Raises
     ------
@@ -261,8 +290,8 @@ def run_experiment(
         ``out`` cannot take the run (it holds a run and ``overwrite`` is false; it holds
         something else; a live process writes it); checked before anything is built.
     ValueError
-        ``max_steps`` < 1, an unknown ``world`` or ``tutor`` preset, or a bad learner or
-        parameter (:func:`resolve_learner`).
+        ``max_steps`` < 1, an unknown ``world`` or ``tutor`` preset, a bad learner or
+        parameter (:func:`resolve_learner`), a bad ``calibration`` (:func:`settings`).
     """
     from aara.perception import Perception
 
@@ -273,11 +302,12 @@ def run_experiment(
     timing = timing or TutorTiming()
     protocol = protocol or Protocol.paper()
     shared = settings(
-        world, params, timing, protocol, max_steps, learner, learner_params, scene, tutor
-    )
+        world, params, timing, protocol, max_steps, learner, learner_params, scene, tutor,
+        calibration,
+    )  # fmt: skip
     check_run_folder(out, overwrite)
     perception = Perception()
-    env = make_world(world, scene)
+    env = make_world(world, scene, calibration)
     try:
         model = build_learner(shared["learner"], shared["params"], perception.n_elements, seed)
         config = {
@@ -294,6 +324,7 @@ def run_experiment(
             "protocol": shared["protocol"],
             "tasks": shared["tasks"],
             "max_steps": max_steps,
+            **({"calibration": shared["calibration"]} if calibration is not None else {}),
             "versions": versions(),
             "argv": sys.argv,
         }

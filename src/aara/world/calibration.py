@@ -203,9 +203,93 @@ class Calibration:
         )
 
 
+#: The calibration tables shipped with the package, by name: ``"default"`` (built from the
+#: E1-E3 MuJoCo records; the fast world's table unless it is given another) and
+#: ``"family"`` (the same records, plus those of the task family's calibration set for the
+#: states they lack; ``docs/fast-world.md``, "The family on the fast world"). A study or a
+#: run chooses one by name (``calibration="family"``).
+CALIBRATIONS = ("default", "family")
+_TABLE_FILES = {"default": "fast_calibration.npz", "family": "fast_calibration_family.npz"}
+
+
 def default_path() -> Path:
-    """The calibration table shipped with the package."""
-    return Path(__file__).parent / "data" / "fast_calibration.npz"
+    """The calibration table shipped with the package (the ``"default"`` table)."""
+    return table_path("default")
+
+
+def table_path(name: str) -> Path:
+    """The file of the shipped table ``name`` (a name of :data:`CALIBRATIONS`).
+
+    Raises
+    ------
+    CalibrationError
+        ``name`` is not a shipped table.
+    """
+    if not isinstance(name, str) or name not in _TABLE_FILES:
+        raise CalibrationError(
+            f"unknown calibration table {name!r}; the shipped tables are {', '.join(CALIBRATIONS)}"
+        )
+    return Path(__file__).parent / "data" / _TABLE_FILES[name]
+
+
+def resolve_calibration(calibration: str | Path) -> Path:
+    """The file of a calibration given by name or file: a name of :data:`CALIBRATIONS` (a
+    ``str``; a name wins over a file of the same name) is its shipped table, anything else
+    an existing file.
+
+    Raises
+    ------
+    CalibrationError
+        Neither a shipped table's name nor an existing file (the message lists the names);
+        not a ``str`` or path.
+    """
+    if isinstance(calibration, str) and calibration in _TABLE_FILES:
+        return table_path(calibration)
+    if not isinstance(calibration, (str, Path)) or not str(calibration).strip():
+        raise CalibrationError(
+            f"calibration must be a table's name ({', '.join(CALIBRATIONS)}) or a file, "
+            f"got {calibration!r}"
+        )
+    path = Path(calibration)
+    if not path.is_file():
+        raise CalibrationError(
+            f"calibration {str(calibration)!r} is neither a shipped table "
+            f"({', '.join(CALIBRATIONS)}) nor an existing file"
+        )
+    return path
+
+
+def file_digest(path: str | Path) -> str:
+    """The first 12 hex digits of the SHA-256 of a file's bytes (how the fast world names
+    its table in :attr:`~aara.world.base.WorldInfo.versions`, ``"calibration"``)."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:12]
+
+
+def calibration_record(calibration: str | Path | None) -> dict[str, str] | None:
+    """What a run records of the calibration it was given: ``{"table": NAME, "sha256":
+    DIGEST}`` for a shipped table, ``{"file": FILE_NAME, "sha256": DIGEST}`` for a file
+    (its name only: the digest is what identifies it, wherever it is), None for none (the
+    fast world's own choice: ``AARA_FAST_CALIBRATION``, else the default table). The
+    digest is :func:`file_digest`'s, as the world's ``versions`` records it; a table whose
+    contents change is recorded differently.
+
+    Raises
+    ------
+    CalibrationError
+        See :func:`resolve_calibration`.
+    """
+    if calibration is None:
+        return None
+    path = resolve_calibration(calibration)
+    try:
+        digest = file_digest(path)
+    except OSError as exc:
+        raise CalibrationError(f"calibration file {path}: cannot be read ({exc})") from None
+    if isinstance(calibration, str) and calibration in _TABLE_FILES:
+        return {"table": calibration, "sha256": digest}
+    return {"file": path.name, "sha256": digest}
 
 
 # ---------------------------------------------------------------------- records → states

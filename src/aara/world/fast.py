@@ -25,7 +25,6 @@ validation can say how much of a run was seen exactly. Validation against MuJoCo
 
 from __future__ import annotations
 
-import hashlib
 import os
 from collections import Counter
 from collections.abc import Mapping
@@ -48,6 +47,7 @@ from aara.world.base import (
 )
 from aara.world.calibration import (
     BLUE0,
+    CALIBRATIONS,
     CELL_AREA,
     GREEN0,
     N_CELLS,
@@ -56,9 +56,10 @@ from aara.world.calibration import (
     CalibrationError,
     arm_key,
     ball_key,
-    default_path,
     eye_key,
+    file_digest,
     hand_key,
+    resolve_calibration,
 )
 
 #: The painted colours (pure hues, well inside perception's thresholds) and the grey table.
@@ -202,21 +203,23 @@ class FastTabletop(AbstractTabletop):
     Parameters
     ----------
     calibration : Calibration, str, Path or None
-        The table, or a ``.npz`` file of one; None: the file named by the environment
-        variable ``AARA_FAST_CALIBRATION`` if set, else the one shipped with the package.
+        The table; or the name of a shipped one (:data:`~aara.world.calibration.CALIBRATIONS`:
+        ``"default"``, ``"family"``); or a ``.npz`` file of one; None: the file named by
+        the environment variable ``AARA_FAST_CALIBRATION`` if set, else the default table.
 
     Raises
     ------
     aara.world.calibration.CalibrationError
-        A calibration file that is missing or not a calibration table.
+        A name that is not a shipped table's and not an existing file (the message lists
+        the names); a calibration file that is not a calibration table.
     """
 
     def __init__(self, calibration: Calibration | str | Path | None = None) -> None:
         if calibration is None or isinstance(calibration, (str, Path)):
             env = os.environ.get(CALIBRATION_ENV)
-            path = Path(calibration or env or default_path())
+            path = resolve_calibration(calibration or env or "default")
             try:
-                digest = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+                digest = file_digest(path)
             except OSError:
                 digest = ""
             shared = _LOADED.get(digest) if digest else None
@@ -572,4 +575,4 @@ def _paint_p(p: np.ndarray) -> np.ndarray:
     return img.reshape(240, 320, 3)
 
 
-__all__ = ["CalibrationError", "FastObservation", "FastTabletop"]
+__all__ = ["CALIBRATIONS", "CalibrationError", "FastObservation", "FastTabletop"]
