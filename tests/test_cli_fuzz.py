@@ -2,7 +2,8 @@
 
 Run in-process through :func:`aara.cli.main` with the heavy work mocked out (the world is
 always the abstract one and a run stops after 3 time-steps; the figure, the pictures and
-the survey are stand-ins). Whatever the arguments: the exit status is 0 or 2, nothing
+the survey are stand-ins; a sweep makes its runs in this process, not on Dask, and draws
+no figures). Whatever the arguments: the exit status is 0 or 2, nothing
 prints a traceback, nothing is written outside the ``--out`` given (or its default), and
 an exit status of 2 changed nothing at all.
 """
@@ -26,6 +27,8 @@ from hypothesis import strategies as st
 import aara.experiment.aggregate as aggregate_mod
 import aara.experiment.figures as figures_mod
 import aara.experiment.run as run_mod
+import aara.experiment.scaling as scaling_mod
+import aara.experiment.sweep as sweep_mod
 import aara.survey.pictures as pictures_mod
 import aara.survey.visibility as visibility_mod
 import aara.world.postures as postures_mod
@@ -96,6 +99,21 @@ def _survey(alpha: float = 0.3, postures: Any = ("POS1",), **_: Any) -> list:
     return [visibility_mod.Staged(recipe, p, "open", sit, (1,), (0.5,)) for p in postures]
 
 
+def _run_all_inline(to_run, out, rows, outcome, *_: Any) -> None:
+    """sweep's ``_run_all`` without Dask: each run made at once, in this process."""
+    for spec in to_run:
+        summary = sweep_mod.run_one(spec, out / "runs" / spec.run_id)
+        rows[spec.run_id] = sweep_mod.run_rows(spec, summary)
+        outcome[spec.run_id] = sweep_mod._done(summary)
+
+
+def _draw_figures(summary: dict, out: Any) -> list[Path]:
+    paths = [Path(out) / f"{n}.png" for n in ("new_task_nps", "revisit_nps", "survival")]
+    for path in [*paths, Path(out) / "interference.png"]:
+        path.write_bytes(b"png")
+    return paths
+
+
 _IK = postures_mod.IKResult("POS1", (1.0,) * 7, 0.1, 0.2, None, ())
 
 
@@ -113,6 +131,8 @@ def stand_ins():
     mp.setattr(postures_mod, "build_model", lambda *a, **k: None)
     mp.setattr(postures_mod, "solve_all", lambda *a, **k: {"POS1": _IK})
     mp.setattr(postures_mod, "check", lambda *a, **k: {"POS1": _IK})
+    mp.setattr(sweep_mod, "_run_all", _run_all_inline)
+    mp.setattr(scaling_mod, "draw_figures", _draw_figures)
     yield
     mp.undo()
 
@@ -166,6 +186,14 @@ RUN_KINDS = st.one_of(
             "run", "interrupted", "damaged", "no-steps", "bad-config", "empty-config",
             "missing", "file", "empty-dir", "seeds", "nul", "empty", "long",
         ]
+    ),
+)  # fmt: skip
+#: Study files of ``aara sweep`` (made in the sandbox: see :data:`STUDY_TEXTS`).
+STUDY_KINDS = st.one_of(
+    st.just("study"),
+    st.sampled_from(
+        ["missing", "bad-toml", "bad-field", "bad-world", "bad-task", "bad-seeds",
+         "calibration-off-fast", "binary", "empty-dir", "file", "empty", "nul"]
     ),
 )  # fmt: skip
 FIGURE_KINDS = st.sampled_from(
@@ -266,6 +294,35 @@ COMMANDS: dict[str, dict[str, Any]] = {
     },
     "pictures": {"--out": FOLDER_KINDS},
     "postures": {"--json": None},
+    "sweep": {
+        "--out": FOLDER_KINDS,
+        "--workers": _mostly(st.integers(1, 4).map(str), INTS, JUNK),
+        "--retries": _mostly(st.integers(0, 3).map(str), INTS, JUNK),
+        "--resume": None,
+        "--scheduler": st.sampled_from(["tcp://127.0.0.1:1", "", "nowhere"]),
+    },
+}
+#: A tiny valid study (one task, two seeds, runs of a few time-steps) and its faults.
+STUDY = """
+name = "fuzz"
+world = "abstract"
+tasks = ["E1"]
+seeds = [0, 1]
+[orders]
+random = 1
+[protocol]
+max_trials = 2
+leave_after = 1
+max_steps = 20
+"""
+STUDY_TEXTS = {
+    "study": STUDY,
+    "bad-toml": STUDY.replace("[orders]", "[orders"),
+    "bad-field": STUDY.replace("[orders]", "colour = 3\n[orders]"),
+    "bad-world": STUDY.replace('"abstract"', '"moon"'),
+    "bad-task": STUDY.replace('"E1"', '"E9"'),
+    "bad-seeds": STUDY.replace("[0, 1]", '"3-1"'),
+    "calibration-off-fast": STUDY.replace("[orders]", 'calibration = "family"\n[orders]'),
 }
 
 
@@ -277,6 +334,8 @@ def command_lines(draw, command: str) -> tuple[list[Any], list[str]]:
     argv: list[Any] = [command]
     if command in ("plot", "explain") and draw(st.integers(0, 9)) > 0:
         argv.append((draw(RUN_KINDS), draw(NAMES)))  # the run folder
+    if command == "sweep" and draw(st.integers(0, 9)) > 0:
+        argv.append((draw(STUDY_KINDS), draw(NAMES)))  # the study file
     for opt in chosen:
         value = spec[opt]
         if value is None:
@@ -300,6 +359,12 @@ def command_lines(draw, command: str) -> tuple[list[Any], list[str]]:
 # ----------------------------------------------------------------------------- paths
 def _make(kind: str, name: str, box: Path, fixtures: dict[str, Path]) -> str:
     """The path of ``kind`` (made in ``box`` as needed)."""
+    if kind in STUDY_TEXTS:
+        (box / f"{kind}.toml").write_text(STUDY_TEXTS[kind])
+        return str(box / f"{kind}.toml")
+    if kind == "binary":
+        (box / "binary.toml").write_bytes(b"\xff\xfe\x00junk")
+        return str(box / "binary.toml")
     if kind in fixtures:
         dest = box / kind
         if not dest.exists():
@@ -366,12 +431,13 @@ def _allowed(command: str, argv: list[str], paths: list[str], box: Path) -> list
     def at(p: str) -> Path:
         return Path(os.path.abspath(box / p))
 
-    if command in ("demo", "run", "compare", "pictures"):
+    if command in ("demo", "run", "compare", "pictures", "sweep"):
         default = {
             "demo": "runs",
             "run": "runs/seeds",
             "compare": "runs/compare",
             "pictures": "docs/images",
+            "sweep": "runs/sweep-fuzz",
         }[command]
         return [at(out if out is not None else default)]
     if command == "plot":

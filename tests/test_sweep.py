@@ -460,23 +460,81 @@ def test_the_cli_refuses_a_bad_study_in_one_line(tmp_path, capsys):
     assert "--workers" in capsys.readouterr().err
 
 
-def test_the_shipped_default_study_reads():
-    from aara.experiment.study import DEFAULT_STUDY, load_study
+def _header_runs(path) -> int:
+    """The number of runs a shipped study's header comment says it makes."""
+    import re
 
-    study = load_study(DEFAULT_STUDY)
-    assert study.worlds == ("abstract",) and set(study.tasks) == {"E1", "E2", "E3"}
-    assert len(study.runs()) >= 10
+    header = "".join(line for line in path.read_text().splitlines(True) if line.startswith("#"))
+    found = re.findall(r"(\d+) runs\b", header)
+    assert len(found) == 1, f"{path.name}: its header should say how many runs, once"
+    return int(found[0])
 
 
-def test_the_shipped_family_study_reads():
-    from aara.experiment.study import DEFAULT_STUDY, load_study
+def test_the_shipped_studies_read_and_make_the_runs_they_say():
+    from aara.experiment.study import DEFAULT_STUDY, STUDIES, load_study, study_path
     from aara.tutor.taskfile import FAMILY
 
-    study = load_study(DEFAULT_STUDY.with_name("family.toml"))
-    assert study.worlds == ("fast",) and set(study.tasks) == set(FAMILY)
-    runs = study.runs()
-    assert len(runs) == 12 and {r.n_tasks for r in runs} == {len(FAMILY)}
-    assert {r.learner for r in runs} == {"aara", "aara-multiplicative"}
+    assert STUDIES == ("default", "paper-tasks", "baselines")
+    assert study_path("default") == DEFAULT_STUDY
+    studies = {name: load_study(study_path(name)) for name in STUDIES}
+    for name, study in studies.items():
+        assert study.name == name
+        assert len(study.runs()) == _header_runs(study_path(name)), name
+    default, paper, base = studies["default"], studies["paper-tasks"], studies["baselines"]
+    assert default.worlds == ("fast",) and default.calibration == "family"
+    assert set(default.tasks) == set(FAMILY) and len(FAMILY) == 12
+    assert {r.n_tasks for r in default.runs()} == {12}
+    assert {r.learner for r in default.runs()} == {"aara", "aara-multiplicative"}
+    assert sum(r.learner == "aara" for r in default.runs()) >= 20  # per rule
+    assert (default.max_trials, default.leave_after) == ((25,), (4,))
+    assert paper.worlds == ("abstract",) and paper.calibration is None
+    assert set(paper.tasks) == {"E1", "E2", "E3"} and len(paper.runs()) == 60
+    # the baselines: the same family, table and protocol; its orders and seeds are the
+    # first of the default study's, so its AARA runs are the default study's runs
+    assert (base.worlds, base.calibration, base.tasks.keys()) == (
+        default.worlds,
+        default.calibration,
+        default.tasks.keys(),
+    )
+    assert set(base.learners) == {"aara", "ultrastable", "accumulator", "tamer"}
+    assert base.rules == ("threshold", "multiplicative")
+    assert set(base.orders) <= set(default.orders) and set(base.seeds) <= set(default.seeds)
+    aara = {r.run_id for r in base.runs() if r.rule}
+    assert aara and aara <= {r.run_id for r in default.runs()}
+
+
+def test_a_study_without_calibration_keeps_its_run_ids():
+    """The run ids the shipped studies had before studies could name a table (computed
+    then): the paper's tasks (the former default study) and the family on the fast world
+    with its own table (the former family study)."""
+    import hashlib
+
+    from aara.experiment.study import load_study, study_path
+
+    def ids(study):
+        out = [r.run_id for r in study.runs()]
+        return len(out), out[0], out[-1], hashlib.sha256("\n".join(out).encode()).hexdigest()[:16]
+
+    paper = load_study(study_path("paper-tasks"))
+    assert ids(paper) == (
+        60,
+        "aara-N3-s0-6e412f9175f0",
+        "aara-multiplicative-N3-s4-39c3eea45302",
+        "ecc16c172d4e53f6",
+    )
+    text = study_path("default").read_text()
+    old_family = (
+        text.replace('calibration = "family"\n', "")
+        .replace("random = 10 ", "random = 3 ")
+        .replace('name = "default"', 'name = "family"')
+    )
+    assert old_family != text and "calibration" not in old_family.split("[orders]")[0]
+    assert ids(parse_study(old_family)) == (
+        12,
+        "aara-N12-s0-554bbc0439be",
+        "aara-multiplicative-N12-s1-36dd4e57a778",
+        "bf721946fccb5aa2",
+    )
 
 
 def test_the_slurm_cluster_of_the_docs_builds_its_job_script():
@@ -527,3 +585,117 @@ def test_a_running_scheduler_by_its_address(client, reference, tmp_path):
     pd.testing.assert_frame_equal(read_table(tmp_path / "s"), read_table(reference))
     with pytest.raises(ValueError, match="not both"):
         sweep(parse_study(TINY), tmp_path / "t", scheduler=address, client=client)
+
+
+# --------------------------------------------------------------------------- calibration
+# The fast world, one task, tiny runs
+FAST = TINY.replace('world = "abstract"', 'world = "fast"\ncalibration = "family"')
+
+
+def test_a_study_names_the_fast_worlds_table():
+    from aara.world.calibration import file_digest, table_path
+
+    study = parse_study(FAST, "s.toml")
+    assert study.calibration == "family"
+    runs = study.runs()
+    digest = file_digest(table_path("family"))
+    for r in runs:
+        assert r.calibration == "family"
+        assert r.settings["calibration"] == {"table": "family", "sha256": digest}
+        assert r.inputs()["calibration"] == r.settings["calibration"]
+    none = parse_study(FAST.replace('calibration = "family"\n', ""), "s.toml").runs()
+    default = parse_study(FAST.replace('"family"', '"default"'), "s.toml").runs()
+    assert all(r.calibration is None and "calibration" not in r.inputs() for r in none)
+    assert all(r.settings["calibration"] is None for r in none)
+    # a table is part of a run's inputs: each table (and none) gives other ids
+    id_sets = [{r.run_id for r in rs} for rs in (runs, none, default)]
+    assert all(len(s) == 4 for s in id_sets)
+    assert not (id_sets[0] & id_sets[1] or id_sets[0] & id_sets[2] or id_sets[1] & id_sets[2])
+
+
+def test_a_table_file_beside_the_study_and_its_contents_in_the_run_id(tmp_path):
+    from aara.experiment.study import load_study
+    from aara.world.calibration import table_path
+
+    shutil.copyfile(table_path("family"), tmp_path / "mine.npz")
+    (tmp_path / "s.toml").write_text(FAST.replace('"family"', '"mine.npz"'))
+    study = load_study(tmp_path / "s.toml")
+    assert study.calibration == str((tmp_path / "mine.npz").resolve())
+    first = study.runs()
+    assert first[0].settings["calibration"]["file"] == "mine.npz"
+    # the same file name with other contents: other runs
+    shutil.copyfile(table_path("default"), tmp_path / "mine.npz")
+    again = load_study(tmp_path / "s.toml").runs()
+    assert not {r.run_id for r in first} & {r.run_id for r in again}
+    # the family's contents under another name: the same digest, yet another name
+    assert (
+        first[0].settings["calibration"]["sha256"]
+        == parse_study(FAST).runs()[0].settings["calibration"]["sha256"]
+    )
+
+
+@pytest.mark.parametrize(
+    ("text", "reason"),
+    [
+        (TINY.replace('world = "abstract"', 'world = "abstract"\ncalibration = "family"'),
+         "is the fast world's table; world 'abstract' has none"),
+        (FAST.replace('world = "fast"', 'world = ["fast", "mujoco"]'),
+         "world 'mujoco' has none"),
+        (FAST.replace('"family"', '"famly"'), "neither a shipped table (default, family) nor"),
+        (FAST.replace('"family"', "3"), "must be a non-empty string"),
+        (FAST.replace('"family"', '"s.toml"'), "not a calibration table"),
+    ],
+)  # fmt: skip
+def test_bad_calibrations_are_refused_naming_the_field(tmp_path, text, reason):
+    from aara.experiment.study import load_study
+
+    (tmp_path / "s.toml").write_text(text)
+    with pytest.raises(StudyFileError) as err:
+        load_study(tmp_path / "s.toml")
+    assert err.value.field == "calibration" and reason in err.value.reason, str(err.value)
+    assert str(err.value).startswith(f"{tmp_path / 's.toml'}: calibration: ")
+
+
+def test_a_kept_run_of_another_table_is_refused(tmp_path):
+    import dataclasses
+
+    from aara.experiment.records import RunFolderError
+    from aara.experiment.sweep import plan_sweep, run_one
+
+    study = parse_study(
+        FAST.replace("seeds = [0, 1]", "seeds = [0]").replace("random = 2", "random = 1")
+    )
+    (spec,) = study.runs()
+    out = tmp_path / "s"
+    run_one(spec, out / "runs" / spec.run_id)
+    config = json.loads((out / "runs" / spec.run_id / "config.json").read_text())
+    assert config["calibration"] == spec.settings["calibration"]
+    assert config["world_info"]["versions"]["calibration"] == spec.settings["calibration"]["sha256"]
+    assert plan_sweep(out, study, [spec], resume=True) == ([], [spec])
+    # another table: other run ids, so the folder holds runs not of the grid
+    other = parse_study(study.text.replace('"family"', '"default"'))
+    with pytest.raises(SweepError, match="not of this study's grid"):
+        sweep(other, out, resume=True, progress=False, echo=lambda s: None)
+    # a run recorded with another table under the same id: its settings are checked
+    config["calibration"]["sha256"] = "0" * 12
+    (out / "runs" / spec.run_id / "config.json").write_text(json.dumps(config))
+    with pytest.raises(RunFolderError, match="another 'calibration'"):
+        plan_sweep(out, study, [spec], resume=True)
+    # a worker whose table is not the one of the run id refuses to make the run
+    stale = dataclasses.replace(
+        spec, settings={**spec.settings, "calibration": {"table": "family", "sha256": "0" * 12}}
+    )
+    with pytest.raises(ValueError, match="this worker's calibration 'family'"):
+        run_one(stale, tmp_path / "w")
+    assert not (tmp_path / "w").exists()
+
+
+def test_a_fast_study_with_the_family_table_end_to_end(client, tmp_path):
+    study = parse_study(FAST.replace("seeds = [0, 1]", "seeds = [0]"))
+    out = tmp_path / "s"
+    result = sweep(study, out, client=client, progress=False, figures=False, echo=lambda s: None)
+    assert result["finished"] == 2 and not result["failed"]
+    table = read_table(out)
+    assert set(table["world"]) == {"fast"} and len(table) == 2 * 3
+    plan = json.loads((out / "plan.json").read_text())
+    assert all(r["calibration"]["table"] == "family" for r in plan["runs"])

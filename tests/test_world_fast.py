@@ -221,3 +221,133 @@ def test_extend_calibration_adds_only_the_states_the_base_lacks(shipped: Calibra
     assert len(got.provenance["records"]) == len(shipped.provenance["records"]) + 1
     with pytest.raises(CalibrationError, match="formats"):
         extend_calibration(base, Calibration({}, {}, {}, {}, {"format": -1}))
+
+
+# ---------------------------------------------------------------------- named tables
+def test_the_shipped_tables_by_name(shipped: Calibration) -> None:
+    from aara.world.calibration import CALIBRATIONS, file_digest, table_path
+
+    assert CALIBRATIONS == ("default", "family")
+    assert table_path("default") == default_path()
+    family = Calibration.load(table_path("family"))
+    # the family table is the default's records plus the calibration set's, for the
+    # states they lack only: every state of the default table keeps its value
+    assert set(shipped.eye) < set(family.eye)
+    assert all(np.array_equal(family.eye[k], v) for k, v in shipped.eye.items())
+    assert all(np.array_equal(family.proprio[k], v) for k, v in shipped.proprio.items())
+    assert all(family.timings["arm"][k] == v for k, v in shipped.timings["arm"].items())
+    records = family.provenance["records"]
+    assert records[: len(shipped.provenance["records"])] == shipped.provenance["records"]
+    added = records[len(shipped.provenance["records"]) :]
+    assert len(added) == 3 and all(r["new states only"] for r in added)
+    assert (len(family.eye), len(family.proprio), len(family.timings["arm"])) == (3530, 35, 43)
+    for name in CALIBRATIONS:
+        w = FastTabletop(name)
+        assert w.info.versions["calibration"] == file_digest(table_path(name))
+    assert FastTabletop().info.versions == FastTabletop("default").info.versions
+
+
+def test_a_name_that_is_no_table_nor_file_is_refused(tmp_path: Path, monkeypatch) -> None:
+    from aara.world.calibration import resolve_calibration, table_path
+
+    monkeypatch.chdir(tmp_path)
+    for bad in ("familly", "", str(tmp_path / "none.npz")):
+        with pytest.raises(CalibrationError, match=r"\(default, family\)"):
+            FastTabletop(bad or " ")
+        with pytest.raises(CalibrationError, match="default, family"):
+            resolve_calibration(bad)
+    assert isinstance(CalibrationError("x"), ValueError)
+    # a name wins over a file of the same name; a file by its path
+    Path("family").write_bytes(b"not a table")
+    assert resolve_calibration("family") == table_path("family")
+    assert resolve_calibration(Path("family")) == Path("family")
+
+
+def test_the_environment_variable_still_chooses_the_table(monkeypatch) -> None:
+    from aara.world.calibration import file_digest, table_path
+    from aara.world.fast import CALIBRATION_ENV
+
+    family = file_digest(table_path("family"))
+    monkeypatch.setenv(CALIBRATION_ENV, str(table_path("family")))
+    assert FastTabletop().info.versions["calibration"] == family
+    # a table given beats the variable
+    assert FastTabletop("default").info.versions["calibration"] != family
+
+
+def test_a_calibration_is_the_fast_worlds_only(tmp_path: Path) -> None:
+    from aara.experiment.run import make_world, run_experiment, settings
+
+    for world in ("abstract", "mujoco"):
+        with pytest.raises(ValueError, match="the fast world's table"):
+            make_world(world, calibration="family")
+        with pytest.raises(ValueError, match="the fast world's table"):
+            settings(world=world, calibration="default")
+        with pytest.raises(ValueError, match="the fast world's table"):
+            run_experiment(tmp_path / world, world=world, calibration="family")
+        assert not (tmp_path / world).exists()
+        assert "calibration" not in settings(world=world)
+    with pytest.raises(ValueError, match=r"\(default, family\)"):
+        run_experiment(tmp_path / "bad", world="fast", calibration="famliy")
+    assert not (tmp_path / "bad").exists()
+    assert settings(world="fast")["calibration"] is None
+
+
+def _tiny_fast_run(out: Path, calibration: str | None) -> dict:
+    from aara.experiment.protocol import Protocol
+    from aara.experiment.run import run_experiment
+
+    return run_experiment(
+        out,
+        seed=1,
+        world="fast",
+        protocol=Protocol.parse("E1,E3", max_trials=3, leave_after=3),
+        max_steps=400,
+        figure=False,
+        calibration=calibration,
+    )
+
+
+def test_a_run_records_its_table_and_the_default_is_no_table(tmp_path: Path) -> None:
+    import json
+
+    from aara.world.calibration import file_digest, table_path
+
+    runs = {c: _tiny_fast_run(tmp_path / str(c), c) for c in (None, "default", "family")}
+    config = {c: json.loads((tmp_path / str(c) / "config.json").read_text()) for c in runs}
+    assert "calibration" not in config[None]  # as before tables had names
+    for name in ("default", "family"):
+        digest = file_digest(table_path(name))
+        assert config[name]["calibration"] == {"table": name, "sha256": digest}
+        assert config[name]["world_info"]["versions"]["calibration"] == digest
+
+    def steps(c: str | None):
+        import pandas as pd
+
+        parts = sorted((tmp_path / str(c) / "steps").glob("*.parquet"))
+        return pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
+
+    # the default table named is the same run as no table; the family's is another
+    assert steps(None).equals(steps("default"))
+    assert not steps(None).equals(steps("family"))
+    assert runs[None]["visits"] == runs["default"]["visits"]
+
+
+def test_aara_run_resume_refuses_another_table(tmp_path: Path, capsys) -> None:
+    from aara.cli import main
+
+    out = str(tmp_path / "r")
+    base = ["run", "--world", "fast", "--seeds", "0", "--out", out, "--jobs", "1"]
+    base += ["--protocol", "E1", "--max-trials", "2", "--max-steps", "300"]
+    assert main([*base, "--calibration", "family"]) in (0, 1)
+    capsys.readouterr()
+    for other in ([], ["--calibration", "default"]):
+        assert main([*base, *other, "--resume"]) == 2
+        err = capsys.readouterr().err
+        assert "another 'calibration'" in err and "'family'" in err, err
+    assert main([*base, "--calibration", "family", "--resume"]) in (0, 1)
+    assert "another" not in capsys.readouterr().err
+    assert main(["run", "--world", "abstract", "--calibration", "family", "--out", out]) == 2
+    assert "only with --world fast" in capsys.readouterr().err
+    assert main(["demo", "--world", "fast", "--calibration", "nope", "--out", out + "x"]) == 2
+    assert "default, family" in capsys.readouterr().err
+    assert not Path(out + "x").exists()

@@ -579,16 +579,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     """``aara sweep`` (the block of :mod:`aara.experiment.sweep`)."""
     from aara.experiment.records import RunFolderError
     from aara.experiment.scaling import format_scaling
-    from aara.experiment.study import DEFAULT_STUDY, StudyFileError, load_study
+    from aara.experiment.study import StudyFileError, load_study, study_path
     from aara.experiment.sweep import sweep
 
     if args.scheduler is not None and any(a.startswith("--workers") for a in args.argv):
         raise UsageError("argument --workers: is the LocalCluster's; not with --scheduler")
-    path = args.study
-    if str(path) == "default" and not path.exists():
-        path = DEFAULT_STUDY
     try:
-        study = load_study(path)
+        study = load_study(study_path(args.study))
     except StudyFileError as exc:
         return _error(_one_line(str(exc)))
     out = args.out or Path("runs") / f"sweep-{study.name}"
@@ -790,7 +787,11 @@ def build_parser() -> argparse.ArgumentParser:
         "retried; --resume makes only the runs not finished.",
     )
     p.add_argument(
-        "study", type=Path, help="the study file (.toml), or 'default' for the shipped one"
+        "study",
+        type=Path,
+        help="the study file (.toml), or a shipped study: default (AARA over the 12-task "
+        "family, fast world), paper-tasks (E1-E3, abstract world) or baselines (the family "
+        "with every learner); docs/scaling.md",
     )
     p.add_argument(
         "--out",

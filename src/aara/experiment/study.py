@@ -15,6 +15,9 @@ The study file (docs/scaling.md, "Writing a study")::
     description = "..."              # optional
     seed = 0                         # the study's seed: draws the random task orders
     world = "abstract"               # or a list: a world of aara.experiment.run.WORLDS
+    calibration = "family"           # optional, the fast world's only: its table, a name of
+                                     # aara.world.calibration.CALIBRATIONS or a file
+                                     # (relative to the study file); default its own
     tasks = ["E1", "E2", "E3"]       # the pool: shipped names or task files (.toml,
                                      # relative to the study file)
     learners = ["aara", "tamer"]     # names of aara.learners.registry.NAMES
@@ -38,7 +41,9 @@ learner (× rule, for AARA) × order × seed; runs that come out the same (two o
 the same first N tasks) are made once. Each run's id (:attr:`RunSpec.run_id`) is derived
 from everything that decides its results (:func:`aara.experiment.run.settings` and the
 seed), so the same inputs always give the same id, on any machine; its run folder's
-``config.json`` records those inputs whole.
+``config.json`` records those inputs whole. A calibration enters as its table's name (or
+file name) and the digest of its contents: the same name with other contents is another
+run; a study without one gives the ids it gave before the field existed.
 
 A mistake in a study file is a :class:`StudyFileError` naming the file, the field and
 the reason; task and world names are checked against what this installation has.
@@ -65,19 +70,37 @@ from aara.tutor.table import Table
 __all__ = [
     "DEFAULT_STUDY",
     "RULES",
+    "STUDIES",
     "RunSpec",
     "Study",
     "StudyFileError",
     "cumulative_protocol",
     "load_study",
     "parse_study",
+    "study_path",
     "visit_roles",
 ]
 
 #: AARA's update rules, and the learner name of each (:data:`aara.experiment.run.AARA_LEARNERS`).
 RULES = {"threshold": "aara", "multiplicative": "aara-multiplicative"}
+#: The shipped studies (``aara sweep NAME``; docs/scaling.md, "The shipped studies"):
+#: ``default`` (AARA's two rules over the 12-task family on the fast world, family table),
+#: ``paper-tasks`` (the same over E1-E3 on the abstract world) and ``baselines`` (the
+#: family with Ashby's two and TAMER beside AARA).
+STUDIES = ("default", "paper-tasks", "baselines")
 #: The shipped default study (``aara sweep default``).
 DEFAULT_STUDY = Path(__file__).with_name("studies") / "default.toml"
+
+
+def study_path(study: str | Path) -> Path:
+    """The file of a study: a name of :data:`STUDIES` that is not a file here is the
+    shipped one; anything else the file itself."""
+    path = Path(study)
+    if str(study) in STUDIES and not path.exists():
+        return DEFAULT_STUDY.with_name(f"{study}.toml")
+    return path
+
+
 #: The most runs one study may make (a typo like ``seeds = "0-99999"`` is refused).
 MAX_RUNS = 100_000
 
@@ -86,6 +109,7 @@ _TOP = {
     "description",
     "seed",
     "world",
+    "calibration",
     "tasks",
     "learners",
     "rules",
@@ -214,6 +238,10 @@ class RunSpec:
         (``aara sweep --resume`` checks a kept run's ``config.json`` against it).
     run_id : str
         ``<learner>-N<N>-s<seed>-<12 hex digits of the inputs' SHA-256>``.
+    calibration : str or None
+        The fast world's table (a name of :data:`aara.world.calibration.CALIBRATIONS`, or
+        a file's absolute path: the workers must see it), None for the world's own; its
+        record (name and digest) is ``settings["calibration"]``.
     """
 
     index: int
@@ -228,6 +256,7 @@ class RunSpec:
     tasks: dict[str, Any] = field(repr=False)
     settings: dict[str, Any] = field(repr=False)
     run_id: str = ""
+    calibration: str | None = None
 
     @property
     def n_tasks(self) -> int:
@@ -242,6 +271,7 @@ class RunSpec:
 
     def inputs(self) -> dict[str, Any]:
         """What ``plan.json`` records of the run (its settings are in its ``config.json``)."""
+        given = {"calibration": self.settings["calibration"]} if self.calibration else {}
         return {
             "run_id": self.run_id,
             "index": self.index,
@@ -254,11 +284,17 @@ class RunSpec:
             "max_trials": self.max_trials,
             "leave_after": self.leave_after,
             "max_steps": self.max_steps,
+            **given,
         }
 
 
 def run_id(learner: str, n_tasks: int, seed: int, settings: Mapping[str, Any]) -> str:
-    """A run's id from everything that decides its results (``settings`` and ``seed``)."""
+    """A run's id from everything that decides its results (``settings`` and ``seed``).
+
+    A ``"calibration"`` of None (the fast world given no table) is left out, so such a
+    run keeps the id it had before runs recorded one."""
+    if settings.get("calibration", 0) is None:
+        settings = {k: v for k, v in settings.items() if k != "calibration"}
     blob = json.dumps({"seed": seed, "settings": settings}, sort_keys=True, ensure_ascii=True)
     digest = hashlib.sha256(blob.encode()).hexdigest()[:12]
     return f"{learner}-N{n_tasks}-s{seed}-{digest}"
@@ -277,6 +313,9 @@ class Study:
         The file's text (``aara sweep`` copies it into its folder).
     seed : int
     worlds, learners, rules : tuple of str
+    calibration : str or None
+        The fast world's table: a name of :data:`aara.world.calibration.CALIBRATIONS`,
+        or a file's absolute path; None: the world's own (every world is then ``"fast"``).
     tasks : dict of str to Table
         The pool, in the file's order.
     orders : tuple of tuple of str
@@ -302,6 +341,7 @@ class Study:
     max_trials: tuple[int, ...] = ()
     leave_after: tuple[int, ...] = ()
     max_steps: int | None = None
+    calibration: str | None = None
 
     def learner_rules(self) -> list[tuple[str, str]]:
         """(learner name, rule) for every learner of the grid: ``"aara"`` once per rule."""
@@ -339,7 +379,13 @@ class Study:
             protocol = cumulative_protocol(order, [self.tasks[e] for e in order], trials, leave)
             cap = self.max_steps or max_steps_for_tasks(protocol)
             shared = _comparable(
-                settings(world=world, protocol=protocol, max_steps=cap, learner=learner)
+                settings(
+                    world=world,
+                    protocol=protocol,
+                    max_steps=cap,
+                    learner=learner,
+                    calibration=self.calibration,
+                )
             )
             rid = run_id(learner, n, seed, shared)
             if rid in seen:
@@ -359,6 +405,7 @@ class Study:
                     tasks={e: data[e] for e in order},
                     settings=shared,
                     run_id=rid,
+                    calibration=self.calibration,
                 )
             )
         return out
@@ -439,6 +486,37 @@ def _tasks(c: _Checker, value: Any, base: Path) -> dict[str, Table]:
     return out
 
 
+def _calibration(c: _Checker, value: Any, worlds: Sequence[str], base: Path) -> str:
+    """The study's ``calibration``: a shipped table's name, or a file (relative to
+    ``base``) as an absolute path; only for studies on the fast world alone."""
+    from aara.world.calibration import (
+        CALIBRATIONS,
+        Calibration,
+        CalibrationError,
+        resolve_calibration,
+    )
+
+    spec = c.str_(value, "calibration")
+    other = [w for w in worlds if w != "fast"]
+    if other:
+        raise c.fail("calibration", f"is the fast world's table; world {other[0]!r} has none")
+    if spec in CALIBRATIONS:
+        return spec
+    path = Path(spec) if Path(spec).is_absolute() else base / spec
+    try:
+        path = resolve_calibration(path).resolve()
+    except CalibrationError:
+        raise c.fail(
+            "calibration",
+            f"{spec!r} is neither a shipped table ({', '.join(CALIBRATIONS)}) nor a file",
+        ) from None
+    try:
+        Calibration.load(path)  # every run would fail on a file that is not a table
+    except CalibrationError as exc:
+        raise c.fail("calibration", str(exc)) from None
+    return str(path)
+
+
 def _random_orders(pool: Sequence[str], count: int, seed: int) -> list[tuple[str, ...]]:
     """``count`` distinct random orders of ``pool`` from ``seed`` (every order is drawn
     with the same generator, so the first k of ``count`` are those of ``k``)."""
@@ -489,6 +567,10 @@ def parse_study(text: str, file: str = "<study>", base: str | Path | None = None
         return v
 
     worlds = c.one_or_list(data["world"], "world", world)
+    base_dir = Path(base) if base is not None else Path(".")
+    calibration = (
+        _calibration(c, data["calibration"], worlds, base_dir) if "calibration" in data else None
+    )
 
     def learner(v: Any, f: str) -> str:
         if v not in NAMES:
@@ -511,7 +593,6 @@ def parse_study(text: str, file: str = "<study>", base: str | Path | None = None
             "'aara-multiplicative' is 'aara' with rule 'multiplicative', which rules has too",
         )
     seeds = _seeds(c, data["seeds"])
-    base_dir = Path(base) if base is not None else Path(".")
     tasks = _tasks(c, data["tasks"], base_dir)
     pool = tuple(tasks)
 
@@ -578,6 +659,7 @@ def parse_study(text: str, file: str = "<study>", base: str | Path | None = None
         max_trials=max_trials,
         leave_after=leave_after,
         max_steps=max_steps,
+        calibration=calibration,
     )
     size = (
         len(worlds)

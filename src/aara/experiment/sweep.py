@@ -187,6 +187,15 @@ def run_one(spec: RunSpec, folder: str | Path, fault: dict[str, Any] | None = No
         if run_state(folder).finished:
             return json.loads((folder / "summary.json").read_bytes())
         remove_run(folder)
+    if spec.calibration is not None:  # the table this worker sees is the one of the run id
+        from aara.world.calibration import calibration_record
+
+        here = calibration_record(spec.calibration)
+        if here != spec.settings["calibration"]:
+            raise ValueError(
+                f"run {spec.run_id}: this worker's calibration {spec.calibration!r} is "
+                f"{here}, not the study's {spec.settings['calibration']}"
+            )
     _undo_eager_trim()
     timer = _fail_once(fault)
     _announce(spec.run_id)
@@ -199,6 +208,7 @@ def run_one(spec: RunSpec, folder: str | Path, fault: dict[str, Any] | None = No
             max_steps=spec.max_steps,
             learner=spec.learner,
             figure=False,
+            calibration=spec.calibration,
         )
     finally:
         if timer is not None:
