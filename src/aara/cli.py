@@ -198,6 +198,25 @@ def _paper_args(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="safety cap on the run's time-steps (default 60000)",
     )
+    p.add_argument(
+        "--calibration",
+        type=_calibration_arg,
+        default=None,
+        metavar="NAME|FILE",
+        help="the fast world's calibration table: default or family (docs/fast-world.md), "
+        "or a file of aara calibrate; recorded in config.json (default: the default table)",
+    )
+
+
+def _calibration_arg(text: str) -> str:
+    """``--calibration``: a shipped table's name or an existing table file."""
+    from aara.world.calibration import CalibrationError, resolve_calibration
+
+    try:
+        resolve_calibration(text)
+    except CalibrationError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 class UsageError(Exception):
@@ -266,7 +285,14 @@ def _build_kwargs(args: argparse.Namespace) -> dict:
         "max_steps": args.max_steps,
         "scene": _scene_of(args),
         "tutor": args.tutor,
+        "calibration": _calibration_of(args),
     }
+
+
+def _calibration_of(args: argparse.Namespace) -> str | None:
+    if args.calibration is not None and args.world != "fast":
+        raise UsageError("argument --calibration: is the fast world's; only with --world fast")
+    return args.calibration
 
 
 def _scene_arg(p: argparse.ArgumentParser) -> None:
@@ -553,16 +579,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     """``aara sweep`` (the block of :mod:`aara.experiment.sweep`)."""
     from aara.experiment.records import RunFolderError
     from aara.experiment.scaling import format_scaling
-    from aara.experiment.study import DEFAULT_STUDY, StudyFileError, load_study
+    from aara.experiment.study import StudyFileError, load_study, study_path
     from aara.experiment.sweep import sweep
 
     if args.scheduler is not None and any(a.startswith("--workers") for a in args.argv):
         raise UsageError("argument --workers: is the LocalCluster's; not with --scheduler")
-    path = args.study
-    if str(path) == "default" and not path.exists():
-        path = DEFAULT_STUDY
     try:
-        study = load_study(path)
+        study = load_study(study_path(args.study))
     except StudyFileError as exc:
         return _error(_one_line(str(exc)))
     out = args.out or Path("runs") / f"sweep-{study.name}"
@@ -764,7 +787,11 @@ def build_parser() -> argparse.ArgumentParser:
         "retried; --resume makes only the runs not finished.",
     )
     p.add_argument(
-        "study", type=Path, help="the study file (.toml), or 'default' for the shipped one"
+        "study",
+        type=Path,
+        help="the study file (.toml), or a shipped study: default (AARA over the 12-task "
+        "family, fast world), paper-tasks (E1-E3, abstract world) or baselines (the family "
+        "with every learner); docs/scaling.md",
     )
     p.add_argument(
         "--out",

@@ -63,6 +63,7 @@ SETTINGS = (
     "learner_params",
     "scene",
     "tutor",
+    "calibration",
 )
 
 
