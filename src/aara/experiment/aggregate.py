@@ -48,7 +48,7 @@ from aara.experiment.records.lock import (
 from aara.experiment.records.reader import (
     _read_summary,
     _short,
-    load_run,
+    record_problems,
     run_state,
 )
 
@@ -280,8 +280,8 @@ def plan_runs(
     (learner, seed)) can be made in ``out``; returns the keys to run and those kept.
 
     A run is kept only if it finished with the settings wanted and its records read back
-    whole (:func:`~aara.experiment.records.reader.load_run` finds no problem: no damaged
-    line, no missing time-step); a finished run with damaged records is run again, and
+    whole (:func:`~aara.experiment.records.reader.record_problems` finds no problem: no
+    damaged line, no missing time-step); a finished run with damaged records is run again, and
     ``note`` (if given) is told which and why.
 
     ``entries(out)`` gives the run folders present by key and every entry that does not
@@ -324,7 +324,7 @@ def plan_runs(
             run.append(key)
             continue
         check_settings(folder, config, settings(key), hint)
-        problems = load_run(folder).problems
+        problems = record_problems(folder)
         if problems:
             if note is not None:
                 more = f" and {len(problems) - 1} more" if len(problems) > 1 else ""

@@ -408,7 +408,9 @@ def _part(k: int) -> str:
     return f"steps/part-{k:05d}.parquet"
 
 
-def _read_steps(folder: Path, summary: dict[str, Any], problems: list[str]) -> Any:
+def _read_steps(
+    folder: Path, summary: dict[str, Any], problems: list[str], columns: list[str] | None = None
+) -> Any:
     import pandas as pd
 
     steps_dir = folder / "steps"
@@ -423,7 +425,7 @@ def _read_steps(folder: Path, summary: dict[str, Any], problems: list[str]) -> A
     lost: dict[int, str] = {}
     for k, p in sorted(numbered.items()):
         try:
-            frames[k] = pq.read_table(p).to_pandas()
+            frames[k] = pq.read_table(p, columns=columns).to_pandas()
         except Exception as exc:  # any damage: say it, go on
             lost[k] = f"cannot be read ({type(exc).__name__}: {_short(str(exc), 80)})"
     top = max(numbered, default=-1)
@@ -498,6 +500,20 @@ def _read_steps(folder: Path, summary: dict[str, Any], problems: list[str]) -> A
             why = f" (summary.json counts {counted} time-steps)" if b > end else ""
             problems.append(f"steps/: {_span(a, b, 'are')} missing{why}")
     return steps
+
+
+def record_problems(folder: str | Path) -> list[str]:
+    """What is damaged in the run folder ``folder``, as :attr:`RunRecord.problems` lists it,
+    read cheaply: of the time-steps only the column ``t`` is read (every part opened, every
+    time-step placed), so a record of a million time-steps is checked in about a second.
+    Damage inside another column of a part that opens is not seen; :func:`load_run`
+    reads everything."""
+    folder = Path(folder)
+    problems: list[str] = []
+    summary = _read_summary(folder, problems)
+    _read_steps(folder, summary, problems, columns=["t"])
+    _read_events(folder, problems)
+    return problems
 
 
 def load_run(folder: str | Path) -> RunRecord:
