@@ -1,22 +1,31 @@
-"""The perceptual system P: 390 abstraction elements from the eye and the hand (docs/design.md §3).
+"""The perceptual system P: abstraction elements from the eye and the hand (docs/design.md §3).
 
-Layout of the vector ``p`` (0-based):
+Layout of the vector ``p`` (0-based), for a grid of ``cols`` x ``rows`` cells per hue
+(the paper's: 16 x 12, P = 6 + 2 * 192 = 390, the default):
 
 - ``p[0:6]`` proprioceptive, from the hand's encoders (``p0`` ... ``p5``);
-- ``p[6:198]`` green, ``p[198:390]`` blue: the image is cut into 16 columns x 12 rows
-  of cells (20 x 20 px for the iCub's 320 x 240), numbered column-major,
-  ``cell = col * 12 + row``; each element is the fraction of the cell's pixels whose
-  colour has the target hue (HSV thresholds). Green cell ``c`` is ``p[6 + c]``
-  (named ``g<c>``), blue cell ``c`` is ``p[198 + c]`` (``b<c>``). With green first and
-  column-major order, the green ball at POS1 lights elements near the paper's own
-  (124, 125, 136, 137 in its 1-based numbering).
+- then the green cells, then the blue ones: the image is cut into ``cols`` columns x
+  ``rows`` rows of cells (20 x 20 px for the iCub's 320 x 240 at 16 x 12), numbered
+  column-major, ``cell = col * rows + row``; each element is the fraction of the cell's
+  pixels whose colour has the target hue (HSV thresholds). Green cell ``c`` is
+  ``p[6 + c]`` (named ``g<c>``), blue cell ``c`` is ``p[6 + cols * rows + c]``
+  (``b<c>``). At 16 x 12 that is ``p[6:198]`` green and ``p[198:390]`` blue; with green
+  first and column-major order, the green ball at POS1 lights elements near the paper's
+  own (124, 125, 136, 137 in its 1-based numbering).
 
-Any RGB ``uint8`` frame of shape (H, W, 3) is accepted, from the simulator or a real
-camera: the 16 x 12 grid adapts to the frame's size (cells of ``H/12`` x ``W/16`` px,
-rounded to whole pixels). The thresholds of a colour are expressed without division on
-integers, so the whole image is classified in a few vectorised passes, and the cells are
-counted by two small matrix products (about 0.4 ms for 320 x 240; see
-``benchmarks/bench_world.py``).
+The grid is a parameter of the perceptual system (``Perception(grid=(32, 24))``,
+:class:`Grid`): a grid other than the paper's must divide the frame (cells of whole,
+equal pixels: 10 x 10 px for 32 x 24 on 320 x 240, 5 x 5 for 64 x 48), else the frame is
+refused when it arrives. The paper's 16 x 12 grid adapts to any frame of at least
+16 x 12 pixels, as it always has (cells of ``H/12`` x ``W/16`` px, rounded to whole
+pixels), so that a camera of any size can be used with the paper's P. The thresholds of a
+colour are expressed without division on integers, so the whole image is classified in a
+few vectorised passes, and the cells are counted by two small matrix products (about
+0.4 ms for 320 x 240; see ``benchmarks/bench_world.py``).
+
+The module constants (``GRID_COLS``, ``GRID_ROWS``, ``N_CELLS``, ``GREEN0``, ``BLUE0``,
+``N_ELEMENTS``) are the paper's grid; what follows a run's grid reads it from the
+:class:`Perception` (or its :class:`Grid`), and the naming functions take ``grid=``.
 
 Perception only produces fractions; the threshold α that decides which elements an NP
 changes is the model's parameter (``aara.model.Params``), not used here.
@@ -32,15 +41,161 @@ import numpy as np
 
 from aara.world.base import Observation
 
-#: Number of proprioceptive elements, and the grid of visual cells per colour.
+#: Number of proprioceptive elements, and the paper's grid of visual cells per colour.
 N_PROPRIO = 6
 GRID_COLS = 16
 GRID_ROWS = 12
 N_CELLS = GRID_COLS * GRID_ROWS
-#: First element of each colour.
+#: First element of each colour (the paper's grid).
 GREEN0 = N_PROPRIO
 BLUE0 = N_PROPRIO + N_CELLS
 N_ELEMENTS = N_PROPRIO + 2 * N_CELLS  # 390
+#: The most columns or rows a grid may have (a cell of one pixel of a 4096-wide frame).
+MAX_GRID = 4096
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The grid of visual cells per hue: ``cols`` columns x ``rows`` rows.
+
+    The paper's is 16 x 12 (the default; :data:`PAPER_GRID`). Cells are numbered
+    column-major, ``cell = col * rows + row``; the elements are the 6 proprioceptive ones,
+    then one green element per cell, then one blue.
+
+    Raises
+    ------
+    ValueError
+        ``cols`` or ``rows`` not an integer in 1..:data:`MAX_GRID`.
+    """
+
+    cols: int = GRID_COLS
+    rows: int = GRID_ROWS
+
+    def __post_init__(self) -> None:
+        for name in ("cols", "rows"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or not 1 <= v <= MAX_GRID:
+                raise ValueError(f"grid: {name} must be an integer in 1..{MAX_GRID}, got {v!r}")
+            object.__setattr__(self, name, int(v))
+
+    @classmethod
+    def of(cls, value: Grid | tuple[int, int] | list[int] | str) -> Grid:
+        """A grid from a :class:`Grid`, a pair ``(cols, rows)`` or a string ``"32x24"``.
+
+        Raises
+        ------
+        ValueError
+            Anything else, or a bad number of columns or rows.
+        """
+        if isinstance(value, Grid):
+            return value
+        if isinstance(value, str):
+            return cls.parse(value)
+        if isinstance(value, tuple | list) and len(value) == 2:
+            return cls(*value)
+        raise ValueError(f"grid must be (cols, rows), e.g. (32, 24), got {value!r}")
+
+    @classmethod
+    def parse(cls, text: str) -> Grid:
+        """A grid from ``"COLSxROWS"`` (e.g. ``"32x24"``).
+
+        Raises
+        ------
+        ValueError
+            Not of that form, or a bad number of columns or rows.
+        """
+        parts = text.strip().lower().split("x") if isinstance(text, str) else []
+        if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+            raise ValueError(f"grid must be COLSxROWS, e.g. 32x24, got {text!r}")
+        return cls(int(parts[0]), int(parts[1]))
+
+    def __str__(self) -> str:
+        return f"{self.cols}x{self.rows}"
+
+    def to_list(self) -> list[int]:
+        """``[cols, rows]``, as ``config.json`` records it."""
+        return [self.cols, self.rows]
+
+    @property
+    def n_cells(self) -> int:
+        """Cells per hue."""
+        return self.cols * self.rows
+
+    @property
+    def green0(self) -> int:
+        """The first green element."""
+        return N_PROPRIO
+
+    @property
+    def blue0(self) -> int:
+        """The first blue element."""
+        return N_PROPRIO + self.n_cells
+
+    @property
+    def n_elements(self) -> int:
+        """P: the 6 proprioceptive elements and a green and a blue one per cell."""
+        return N_PROPRIO + 2 * self.n_cells
+
+    def element_name(self, index: int) -> str:
+        """Name of an element: ``p0``..``p5``, ``g0``.., ``b0``.. (one per cell)."""
+        if isinstance(index, bool) or not 0 <= index < self.n_elements:
+            raise ValueError(f"element index {index} outside 0..{self.n_elements - 1}")
+        if index < self.green0:
+            return f"p{index}"
+        if index < self.blue0:
+            return f"g{index - self.green0}"
+        return f"b{index - self.blue0}"
+
+    def element_index(self, name: str) -> int:
+        """Inverse of :meth:`element_name`."""
+        kind, num = name[:1], name[1:]
+        if kind not in ("p", "g", "b") or not num.isdigit():
+            raise ValueError(f"bad element name {name!r}")
+        i = int(num)
+        limit = N_PROPRIO if kind == "p" else self.n_cells
+        if i >= limit:
+            raise ValueError(f"bad element name {name!r} (grid {self})")
+        return {"p": 0, "g": self.green0, "b": self.blue0}[kind] + i
+
+    def cell_of(self, index: int) -> tuple[int, int]:
+        """(column, row) of a visual element's cell (0-based, column 0 at the left)."""
+        if not self.green0 <= index < self.n_elements:
+            raise ValueError(f"element {index} is not visual")
+        c = (index - self.green0) % self.n_cells
+        return c // self.rows, c % self.rows
+
+    def check_frame(self, height: int, width: int) -> None:
+        """Refuse a frame this grid cannot cut into cells.
+
+        Any grid takes a frame it divides (cells of whole, equal pixels); the paper's
+        also any frame of at least 16 x 12 pixels (rounded cells, as it always has).
+
+        Raises
+        ------
+        ValueError
+            The frame is smaller than the grid, or (a grid other than the paper's) its
+            height is not a multiple of ``rows`` or its width of ``cols``.
+        """
+        if height < self.rows or width < self.cols:
+            raise ValueError(
+                f"image {(height, width)} is smaller than the {self.rows} x {self.cols} grid"
+            )
+        if self != PAPER_GRID and (height % self.rows or width % self.cols):
+            raise ValueError(
+                f"grid {self} does not divide the {width} x {height} frame into whole cells "
+                f"(width {width} / {self.cols} columns, height {height} / {self.rows} rows); "
+                "a grid other than the paper's 16x12 must divide the frame"
+            )
+
+    def edges(self, height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel edges of the grid's rows (``rows + 1`` values) and columns (``cols + 1``)."""
+        r = np.round(np.linspace(0, height, self.rows + 1)).astype(int)
+        c = np.round(np.linspace(0, width, self.cols + 1)).astype(int)
+        return r, c
+
+
+#: The paper's grid, 16 x 12 cells per hue (P = 390).
+PAPER_GRID = Grid()
 
 
 @dataclass(frozen=True)
@@ -77,39 +232,25 @@ def _sector(h: Hue) -> tuple[int, float, float]:
     return ch, lo / 60.0, hi / 60.0
 
 
-def element_name(index: int) -> str:
-    """Name of an element: ``p0``..``p5``, ``g0``..``g191``, ``b0``..``b191``."""
-    if not 0 <= index < N_ELEMENTS:
-        raise ValueError(f"element index {index} outside 0..{N_ELEMENTS - 1}")
-    if index < GREEN0:
-        return f"p{index}"
-    if index < BLUE0:
-        return f"g{index - GREEN0}"
-    return f"b{index - BLUE0}"
+def element_name(index: int, grid: Grid | tuple[int, int] = PAPER_GRID) -> str:
+    """Name of an element: ``p0``..``p5``, ``g0``..``g191``, ``b0``..``b191`` (the paper's
+    grid; another ``grid`` has one ``g`` and one ``b`` per cell)."""
+    return Grid.of(grid).element_name(index)
 
 
-def element_index(name: str) -> int:
+def element_index(name: str, grid: Grid | tuple[int, int] = PAPER_GRID) -> int:
     """Inverse of :func:`element_name`."""
-    kind, num = name[:1], name[1:]
-    if kind not in ("p", "g", "b") or not num.isdigit():
-        raise ValueError(f"bad element name {name!r}")
-    i = int(num)
-    limit = N_PROPRIO if kind == "p" else N_CELLS
-    if i >= limit:
-        raise ValueError(f"bad element name {name!r}")
-    return {"p": 0, "g": GREEN0, "b": BLUE0}[kind] + i
+    return Grid.of(grid).element_index(name)
 
 
-def cell_of(index: int) -> tuple[int, int]:
+def cell_of(index: int, grid: Grid | tuple[int, int] = PAPER_GRID) -> tuple[int, int]:
     """(column, row) of a visual element's cell (0-based, column 0 at the left)."""
-    if not GREEN0 <= index < N_ELEMENTS:
-        raise ValueError(f"element {index} is not visual")
-    c = (index - GREEN0) % N_CELLS
-    return c // GRID_ROWS, c % GRID_ROWS
+    return Grid.of(grid).cell_of(index)
 
 
 class Perception:
-    """The perceptual system P of docs/design.md §3: 390 elements in [0, 1].
+    """The perceptual system P of docs/design.md §3: ``n_elements`` elements in [0, 1]
+    (390 on the paper's grid).
 
     Parameters
     ----------
@@ -123,6 +264,23 @@ class Perception:
     still : float
         The hand is still (has *finished* moving) when every closure speed is below
         this (1/s).
+    release : float
+        An element on stays on while the hand opens until its closure falls below this.
+    grid : Grid or (int, int)
+        Cells per hue, ``(cols, rows)`` (default the paper's ``(16, 12)``: P = 390;
+        ``(32, 24)``: P = 1542; ``(64, 48)``: P = 6150). A grid other than the paper's must
+        divide the frame; a frame it does not divide is refused when it arrives.
+
+    Attributes
+    ----------
+    grid : Grid
+    n_elements : int
+        P, ``6 + 2 * cols * rows``.
+
+    Raises
+    ------
+    ValueError
+        A hue range outside one sector; a bad grid (not two integers in 1..4096).
 
     Notes
     -----
@@ -157,8 +315,6 @@ class Perception:
     used.
     """
 
-    n_elements = N_ELEMENTS
-
     def __init__(
         self,
         green: Hue = GREEN,
@@ -167,7 +323,10 @@ class Perception:
         grip_min: float = 0.3,
         still: float = 0.05,
         release: float = 0.35,
+        grid: Grid | tuple[int, int] = PAPER_GRID,
     ):
+        self.grid = Grid.of(grid)
+        self.n_elements = self.grid.n_elements
         self.green = green
         self.blue = blue
         self._sectors = (_sector(green), _sector(blue))
@@ -183,7 +342,7 @@ class Perception:
         self._latched = None
 
     def __call__(self, obs: Observation) -> np.ndarray:
-        """The 390 elements of an :class:`~aara.world.base.Observation`."""
+        """The ``n_elements`` elements of an :class:`~aara.world.base.Observation`."""
         return self.from_arrays(obs.image, obs.hand, obs.hand_velocity)
 
     def from_arrays(
@@ -192,12 +351,15 @@ class Perception:
         hand: np.ndarray | None = None,
         hand_velocity: np.ndarray | None = None,
     ) -> np.ndarray:
-        """The 390 elements from a raw RGB frame and, optionally, the hand's encoders.
+        """The ``n_elements`` elements from a raw RGB frame and, optionally, the hand's
+        encoders.
 
         Parameters
         ----------
         image : numpy.ndarray
-            RGB frame, shape (H, W, 3), dtype uint8, H >= 12 and W >= 16.
+            RGB frame, shape (H, W, 3), dtype uint8, at least the grid's rows x cols
+            pixels; for a grid other than the paper's, H a multiple of its rows and W of
+            its columns.
         hand : array-like or None
             Closure encoders normalised to [0, 1] (0 open); ``None``: proprioception 0.
         hand_velocity : array-like or None
@@ -206,14 +368,31 @@ class Perception:
         Returns
         -------
         numpy.ndarray
-            Shape (390,), float64, values in [0, 1].
+            Shape (n_elements,), float64, values in [0, 1].
+
+        Raises
+        ------
+        ValueError
+            Not an RGB uint8 frame, or one the grid cannot cut (:meth:`Grid.check_frame`).
         """
-        p = np.zeros(N_ELEMENTS)
-        p[:N_PROPRIO] = self.proprioception(hand, hand_velocity)
         g, b = self.visual(image)
-        p[GREEN0:BLUE0] = g
-        p[BLUE0:] = b
+        p = np.zeros(self.n_elements)
+        p[:N_PROPRIO] = self.proprioception(hand, hand_velocity)
+        p[self.grid.green0 : self.grid.blue0] = g
+        p[self.grid.blue0 :] = b
         return p
+
+    def element_name(self, index: int) -> str:
+        """Name of an element on this perception's grid (:meth:`Grid.element_name`)."""
+        return self.grid.element_name(index)
+
+    def element_index(self, name: str) -> int:
+        """Index of a named element on this perception's grid (:meth:`Grid.element_index`)."""
+        return self.grid.element_index(name)
+
+    def check_frame(self, height: int, width: int) -> None:
+        """Refuse a frame size the grid cannot cut (:meth:`Grid.check_frame`)."""
+        self.grid.check_frame(height, width)
 
     def proprioception(self, hand=None, hand_velocity=None) -> np.ndarray:
         """The 6 proprioceptive elements (see the class notes; updates the opening latch)."""
@@ -240,7 +419,7 @@ class Perception:
 
     def masks(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Boolean (H, W) masks of the green and the blue pixels."""
-        img = _check_image(image)
+        img = _check_image(image, self.grid)
         planes = np.ascontiguousarray(img.transpose(2, 0, 1), dtype=np.int16)  # (3, H, W)
         mx = np.maximum(np.maximum(planes[0], planes[1]), planes[2])
         mn = np.minimum(np.minimum(planes[0], planes[1]), planes[2])
@@ -261,58 +440,58 @@ class Perception:
         return out[0], out[1]
 
     def visual(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The 192 green and 192 blue elements of a frame (column-major cells)."""
+        """The green and the blue elements of a frame, one per cell (column-major; 192
+        each on the paper's grid)."""
         green, blue = self.masks(image)
         rows, cols, area = self._edges(*green.shape)
         both = np.stack([green, blue]).astype(np.float32)  # (2, H, W)
         frac = ((rows @ both) @ cols) / area  # cell counts (exact in float32) / cell area
-        # column-major: element = col * 12 + row
+        # column-major: element = col * rows + row
         return frac[0].T.ravel(), frac[1].T.ravel()
 
     def _edges(self, h: int, w: int):
         """Row and column indicator matrices of the grid for a frame size, cell areas."""
         key = (h, w)
         if key not in self._edges_cache:
-            r_edges, c_edges = cell_edges(h, w)
-            rows = np.zeros((GRID_ROWS, h), np.float32)
-            cols = np.zeros((w, GRID_COLS), np.float32)
-            for i in range(GRID_ROWS):
+            r_edges, c_edges = self.grid.edges(h, w)
+            rows = np.zeros((self.grid.rows, h), np.float32)
+            cols = np.zeros((w, self.grid.cols), np.float32)
+            for i in range(self.grid.rows):
                 rows[i, r_edges[i] : r_edges[i + 1]] = 1.0
-            for j in range(GRID_COLS):
+            for j in range(self.grid.cols):
                 cols[c_edges[j] : c_edges[j + 1], j] = 1.0
             area = np.outer(np.diff(r_edges), np.diff(c_edges)).astype(float)
             self._edges_cache[key] = (rows, cols, area)
         return self._edges_cache[key]
 
 
-def cell_edges(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pixel edges of the grid's rows (13 values) and columns (17) for a frame size."""
-    rows = np.round(np.linspace(0, height, GRID_ROWS + 1)).astype(int)
-    cols = np.round(np.linspace(0, width, GRID_COLS + 1)).astype(int)
-    return rows, cols
+def cell_edges(
+    height: int, width: int, grid: Grid | tuple[int, int] = PAPER_GRID
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel edges of the grid's rows (13 values on the paper's grid) and columns (17)
+    for a frame size."""
+    return Grid.of(grid).edges(height, width)
 
 
-def _check_image(image) -> np.ndarray:
+def _check_image(image, grid: Grid = PAPER_GRID) -> np.ndarray:
     img = np.asarray(image)
     if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
         raise ValueError(
             f"expected an RGB uint8 image of shape (H, W, 3), got {img.dtype} {img.shape}"
         )
-    if img.shape[0] < GRID_ROWS or img.shape[1] < GRID_COLS:
-        raise ValueError(
-            f"image {img.shape[:2]} is smaller than the {GRID_ROWS} x {GRID_COLS} grid"
-        )
+    grid.check_frame(img.shape[0], img.shape[1])
     return img
 
 
 def perception_from(settings: Mapping[str, Any]) -> Perception:
     """A :class:`Perception` from a world's settings (hues as dicts of :class:`Hue`'s
-    fields), e.g. :meth:`aara.world.yarp.embodiment.YarpTabletop.perception_settings`.
+    fields; ``grid`` as ``[cols, rows]``), e.g.
+    :meth:`aara.world.yarp.embodiment.YarpTabletop.perception_settings`.
 
     Raises
     ------
     ValueError
-        A hue range outside one sector, or an unknown setting.
+        A hue range outside one sector, a bad grid, or an unknown setting.
     """
     kw = dict(settings)
     for colour in ("green", "blue"):
