@@ -266,6 +266,7 @@ def _build_kwargs(args: argparse.Namespace) -> dict:
         "max_steps": args.max_steps,
         "scene": _scene_of(args),
         "tutor": args.tutor,
+        "grid": _grid_of(args),
     }
 
 
@@ -307,6 +308,39 @@ def _scene_of(args: argparse.Namespace) -> str:
     if args.scene != "default" and args.world != "mujoco":
         raise UsageError(f"argument --scene: {args.scene!r} is a scene of --world mujoco only")
     return args.scene
+
+
+def _grid_arg(p: argparse.ArgumentParser) -> None:
+    """``--grid`` of demo, run and compare: the perceptual system's cells per hue."""
+    p.add_argument(
+        "--grid",
+        type=_grid,
+        default="16x12",
+        metavar="COLSxROWS",
+        help="cells per hue of the perceptual system: 16x12 (the paper's, P = 390; "
+        "default), 32x24 (P = 1542), 64x48 (P = 6150), any grid that divides the eye's "
+        "320 x 240 frame; --world mujoco only (docs/design.md §3); recorded in config.json",
+    )
+
+
+def _grid(text: str) -> str:
+    """``--grid``: ``COLSxROWS`` (e.g. ``32x24``), checked by aara.perception.Grid."""
+    from aara.perception import Grid
+
+    try:
+        return str(Grid.parse(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _grid_of(args: argparse.Namespace) -> str:
+    """``--grid`` checked against ``--world`` (aara.experiment.run.check_grid)."""
+    from aara.experiment.run import check_grid
+
+    try:
+        return str(check_grid(args.world, args.grid))
+    except ValueError as exc:
+        raise UsageError(f"argument --grid: {exc}") from None
 
 
 def _error(exc: BaseException | str) -> int:
@@ -434,6 +468,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     tutors = args.tutors if args.tutors is not None else [args.tutor]
     scenes = _scenes_of(args)
     run_kwargs = {"world": args.world, "protocol": protocol, "max_steps": max_steps_for(protocol)}
+    run_kwargs["grid"] = _grid_of(args)
     configs = configurations(learners, tutors, scenes)
     shared = shared_settings(configs, axes_of(configs), **run_kwargs)
     try:  # refuse before anything is touched
@@ -454,6 +489,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             command=["aara", *argv] if argv is not None else list(sys.argv),
             tutors=tutors,
             scenes=scenes,
+            grid=run_kwargs["grid"],
         )
     except (RunFolderError, OSError) as exc:
         return _error(exc)
@@ -633,6 +669,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _paper_args(p)
     _scene_arg(p)
+    _grid_arg(p)
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser(
@@ -676,6 +713,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _paper_args(p)
     _scene_arg(p)
+    _grid_arg(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser(
@@ -749,6 +787,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="MuJoCo scenes to compare, comma-separated, each once: every learner and "
         "preset is taught in each (default: --scene's alone)",
     )
+    _grid_arg(p)
     p.set_defaults(func=cmd_compare)
 
     # ---- aara sweep (aara.experiment.sweep; docs/scaling.md)

@@ -105,7 +105,7 @@ class Grid:
             Not of that form, or a bad number of columns or rows.
         """
         parts = text.strip().lower().split("x") if isinstance(text, str) else []
-        if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        if len(parts) != 2 or not all(p.strip().isascii() and p.strip().isdigit() for p in parts):
             raise ValueError(f"grid must be COLSxROWS, e.g. 32x24, got {text!r}")
         return cls(int(parts[0]), int(parts[1]))
 

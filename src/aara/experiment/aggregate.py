@@ -83,6 +83,7 @@ RECORDED_DEFAULTS: dict[str, Any] = {
     "learner": "aara",
     "tasks": _shipped_tasks_of,
     "scene": "default",
+    "grid": [16, 12],  # records made before the grid was a choice: the paper's
 }
 
 

@@ -393,6 +393,7 @@ def compare(
     overwrite: bool = False,
     tutors: Sequence[str] | None = None,
     scenes: Sequence[str] | None = None,
+    grid: Any = (16, 12),
 ) -> dict[str, Any]:
     """Teach every learner with every seed (the paper's protocol by default); write
     ``compare.parquet``, ``compare.json`` and ``compare.png``; return ``compare.json``'s
@@ -430,6 +431,9 @@ def compare(
         ``["default"]``, the only scene of the other worlds): every learner and preset is
         taught in each. With more than one, the scene is the last folder before
         ``seed<N>``.
+    grid : aara.perception.Grid, (int, int) or str
+        The perceptual system's cells per hue, every run's (default the paper's 16 x 12;
+        another on the MuJoCo world only: :func:`aara.experiment.run.check_grid`).
 
     Raises
     ------
@@ -459,7 +463,7 @@ def compare(
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     protocol = protocol or Protocol.paper()
     max_steps = max_steps_for(protocol)
-    run_kwargs = {"world": world, "protocol": protocol, "max_steps": max_steps}
+    run_kwargs = {"world": world, "protocol": protocol, "max_steps": max_steps, "grid": grid}
     configs = configurations(learners, tutors, scenes)
     axes = axes_of(configs)
     by_label = {c.label(axes): c for c in configs}

@@ -11,6 +11,9 @@ file's contents, :func:`aara.tutor.taskfile.table_to_data`; the protocol's
 (``tutor=``, a name of :data:`aara.tutor.policy.TUTOR_PRESETS`) is recorded in
 ``"tutor"`` as ``"preset"`` (its name) and ``"policy"`` (its choices), beside its
 ``"timing"``; records made before presets had neither and ran the default, ``at-start``.
+The perceptual system's grid of cells per hue (``grid=``, :class:`aara.perception.Grid`;
+the paper's 16 x 12 by default) is recorded as ``"grid"``, ``[cols, rows]``; records made
+before it was a choice perceived with 16 x 12 (docs/design.md §3).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import sys
 from dataclasses import asdict
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from aara.experiment.loop import Experiment
 from aara.experiment.protocol import Protocol
@@ -31,6 +34,9 @@ from aara.model import AARA, Params
 from aara.tutor.policy import DEFAULT_PRESET, tutor_preset
 from aara.tutor.scripted import ScriptedTutor, TutorTiming
 from aara.world.base import UNITS, Embodiment
+
+if TYPE_CHECKING:
+    from aara.perception import Grid
 
 WORLDS = ("mujoco", "abstract", "fast")
 #: The learners that are AARA (one per update rule; ``params`` is their :class:`Params`).
@@ -49,15 +55,22 @@ TUTOR_DELAY: dict[str, dict[str, float]] = {
 }
 
 
-def make_world(name: str, scene: str = "default", **mujoco_options: Any) -> Embodiment:
+def make_world(
+    name: str,
+    scene: str = "default",
+    grid: Grid | tuple[int, int] | str = (16, 12),
+    **mujoco_options: Any,
+) -> Embodiment:
     """The embedded worlds: ``"mujoco"`` (the simulated iCub; default) or ``"abstract"``.
 
     ``scene`` names a scene of :data:`aara.world.mujoco_scene.SCENES` (the MuJoCo world
     only: the abstract world has one table, and refuses any scene but ``"default"``);
-    ``mujoco_options`` go to :class:`~aara.world.mujoco_world.MujocoTabletop` (e.g.
-    ``scene_size``).
+    ``grid`` is the grid the world will be perceived with (:func:`check_grid`: only the
+    MuJoCo world takes one but the paper's); ``mujoco_options`` go to
+    :class:`~aara.world.mujoco_world.MujocoTabletop` (e.g. ``scene_size``).
     """
     check_scene(name, scene)
+    check_grid(name, grid)
     if name == "mujoco":
         from aara.world.mujoco_world import MujocoTabletop
 
@@ -90,6 +103,45 @@ def check_scene(world: str, scene: str) -> None:
         raise ValueError(
             f"scene {scene!r} is a scene of the MuJoCo world; the {world} world has only 'default'"
         )
+
+
+#: The MuJoCo world's eye, (height, width) (``TableLayout.eye_size`` of every scene, named
+#: here so that checking a grid does not import MuJoCo).
+MUJOCO_EYE = (240, 320)
+
+
+def check_grid(world: str, grid: Grid | tuple[int, int] | str) -> Grid:
+    """The :class:`aara.perception.Grid` of ``grid`` (a Grid, ``(cols, rows)`` or
+    ``"COLSxROWS"``), checked against ``world`` (docs/design.md §3).
+
+    The MuJoCo world renders its eye at 320 x 240: it takes any grid that divides the
+    frame (16 x 12, 32 x 24, 64 x 48, ...). The abstract world paints each ball as whole
+    cells of the paper's 16 x 12 grid, and the fast world looks up tables of pixel counts
+    per 16 x 12 cell: both take only the paper's grid (a finer one would only cut the
+    same painted cells into pieces).
+
+    Raises
+    ------
+    ValueError
+        A bad grid; a grid but 16 x 12 off the MuJoCo world; a grid that does not divide
+        the MuJoCo eye's frame.
+    """
+    from aara.perception import PAPER_GRID, Grid
+
+    g = Grid.of(grid)
+    if world in ("abstract", "fast") and g != PAPER_GRID:
+        why = (
+            "paints each ball as whole cells of the paper's 16x12 grid"
+            if world == "abstract"
+            else "is a table of pixel counts per cell of the paper's 16x12 grid"
+        )
+        raise ValueError(
+            f"grid {g}: the {world} world {why}, so it can be perceived only with 16x12 "
+            "(a finer grid needs an image rendered at that resolution: --world mujoco)"
+        )
+    if world == "mujoco":
+        g.check_frame(*MUJOCO_EYE)
+    return g
 
 
 def versions() -> dict[str, str]:
@@ -187,21 +239,24 @@ def settings(
     learner_params: dict[str, Any] | None = None,
     scene: str = "default",
     tutor: str = DEFAULT_PRESET,
+    grid: Grid | tuple[int, int] | str = (16, 12),
 ) -> dict[str, Any]:
     """What, besides the seed, decides a run's results: the fields of ``config.json`` that
     runs of one experiment share (``aara run --resume`` and ``aara compare --resume``
     check them). A record without ``"learner"`` (made before there was a choice) is AARA's;
     one without ``"tasks"`` (made before tasks were files) taught the shipped E1, E2, E3;
     one without ``"scene"`` (made before there were scenes) ran on ``"default"``; one
-    whose ``"tutor"`` has no ``"preset"`` (made before presets) ran ``at-start``.
+    whose ``"tutor"`` has no ``"preset"`` (made before presets) ran ``at-start``; one
+    without ``"grid"`` (made before grids) perceived with ``[16, 12]``.
 
     Raises
     ------
     ValueError
         See :func:`resolve_learner`; a scene not of ``world`` (:func:`check_scene`); an
-        unknown ``tutor`` preset.
+        unknown ``tutor`` preset; a grid ``world`` does not take (:func:`check_grid`).
     """
     check_scene(world, scene)
+    cells = check_grid(world, grid)
     preset = tutor_preset(tutor)
     name, full = resolve_learner(learner, params, learner_params)
     timing = timing or TutorTiming()
@@ -215,6 +270,7 @@ def settings(
         "protocol": protocol.to_dict(),
         "tasks": protocol.tasks_record(),
         "max_steps": max_steps,
+        "grid": cells.to_list(),
     }
 
 
@@ -233,6 +289,7 @@ def run_experiment(
     learner_params: dict[str, Any] | None = None,
     scene: str = "default",
     tutor: str = DEFAULT_PRESET,
+    grid: Grid | tuple[int, int] | str = (16, 12),
 ) -> dict[str, Any]:
     """Run the paper's experiment (or ``protocol``) with ``seed``; returns the summary.
 
@@ -254,6 +311,10 @@ def run_experiment(
     tutor : str
         The scripted tutor's reward preset, a name of
         :data:`aara.tutor.policy.TUTOR_PRESETS` (default ``"at-start"``).
+    grid : aara.perception.Grid, (int, int) or str
+        The perceptual system's cells per hue (default the paper's ``(16, 12)``, P = 390;
+        ``(32, 24)``: P = 1542; ``(64, 48)``: P = 6150), the MuJoCo world only
+        (:func:`check_grid`); recorded in ``config.json`` as ``"grid"``.
 
     Raises
     ------
@@ -261,8 +322,9 @@ def run_experiment(
         ``out`` cannot take the run (it holds a run and ``overwrite`` is false; it holds
         something else; a live process writes it); checked before anything is built.
     ValueError
-        ``max_steps`` < 1, an unknown ``world`` or ``tutor`` preset, or a bad learner or
-        parameter (:func:`resolve_learner`).
+        ``max_steps`` < 1, an unknown ``world`` or ``tutor`` preset, a bad learner or
+        parameter (:func:`resolve_learner`), a grid the world does not take
+        (:func:`check_grid`).
     """
     from aara.perception import Perception
 
@@ -273,17 +335,23 @@ def run_experiment(
     timing = timing or TutorTiming()
     protocol = protocol or Protocol.paper()
     shared = settings(
-        world, params, timing, protocol, max_steps, learner, learner_params, scene, tutor
+        world, params, timing, protocol, max_steps, learner, learner_params, scene, tutor, grid
     )
     check_run_folder(out, overwrite)
-    perception = Perception()
-    env = make_world(world, scene)
+    perception = Perception(grid=shared["grid"])
+    env = make_world(world, scene, shared["grid"])
     try:
+        eye = getattr(env, "eye_size", None) or getattr(
+            getattr(env, "layout", None), "eye_size", None
+        )
+        if eye is not None:  # the world's own frame (a layout of its own may differ)
+            perception.check_frame(*eye)
         model = build_learner(shared["learner"], shared["params"], perception.n_elements, seed)
         config = {
             "seed": seed,
             "world": world,
             "scene": scene,
+            "grid": shared["grid"],
             "world_info": asdict(env.info),
             "units": UNITS,
             "n_abstractions": perception.n_elements,
