@@ -83,7 +83,9 @@ class _InlineExecutor:
         pass
 
 
-def _pictures(out: Any = "docs/images", world: Any = None, alpha: Any = None) -> list[Path]:
+def _pictures(
+    out: Any = "docs/images", world: Any = None, alpha: Any = None, grid: Any = None
+) -> list[Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "scene.png").write_bytes(b"png")

@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 
 from aara.experiment.records import RunRecord, load_run, write_json_atomic
-from aara.perception import element_name
+from aara.perception import PAPER_GRID, Grid
 
 #: The learners that are AARA (the others have no α, λ, μ).
 AARA_LEARNERS = ("aara", "aara-multiplicative")
@@ -277,6 +277,7 @@ def explain(record: RunRecord | str | Path) -> dict[str, Any]:
     return {
         "run": str(rec.folder),
         "learner": learner,
+        "grid": rec.grid.to_list(),
         "not_computed": not_computed,
         "status": rec.describe(),
         "problems": list(rec.problems),
@@ -377,6 +378,7 @@ def format_report(report: dict[str, Any], max_nps: int = 60) -> str:
         lines.append(f"  {report['status']}: what follows covers the time-steps recorded")
     for problem in report.get("problems", []):
         lines.append(f"  damaged record: {problem}")
+    element_name = Grid.of(report.get("grid", PAPER_GRID)).element_name  # a record's grid
     s = report["summary"]
     if s:
         lines.append(
@@ -517,7 +519,8 @@ def mechanisms(folders: list[str | Path] | str | Path) -> dict[str, Any]:
     -------
     dict
         ``"runs"``: a pandas DataFrame, one row per run: ``run`` (its folder), ``learner``,
-        ``tutor`` (the reward preset), ``scene``, ``seed``, ``status``,
+        ``tutor`` (the reward preset), ``scene``, ``grid`` (``"16x12"``), ``seed``,
+        ``status``,
         ``later_visit_nps`` and a column per key of :data:`MECHANISMS` (its NPs);
         ``"nps"``: one row per later-visit NP (``run``, the rows of
         :func:`later_visit_nps`).
@@ -540,6 +543,7 @@ def mechanisms(folders: list[str | Path] | str | Path) -> dict[str, Any]:
                 "learner": rec.config.get("learner", "aara"),
                 "tutor": preset,
                 "scene": rec.config.get("scene", "default"),
+                "grid": str(rec.grid),
                 "seed": rec.config.get("seed"),
                 "status": rec.status,
                 "later_visit_nps": len(rows),
@@ -557,16 +561,20 @@ def mechanisms(folders: list[str | Path] | str | Path) -> dict[str, Any]:
 
 def format_mechanisms(table: dict[str, Any]) -> str:
     """:func:`mechanisms`' tables as text: per configuration (learner, tutor preset,
-    scene), the runs, the later-visit NPs (median, min-max over runs), the runs with none,
-    and the NPs of each mechanism (total; runs with any); then the labels of the NPs
-    that no rule names (``other``)."""
+    scene, and the grid when not every run perceived with the paper's), the runs, the
+    later-visit NPs (median, min-max over runs), the runs with none, and the NPs of each
+    mechanism (total; runs with any); then the labels of the NPs that no rule names
+    (``other``)."""
     runs, nps = table["runs"], table["nps"]
-    head = ["learner/tutor/scene", "runs", "later NPs", "none", *MECHANISMS]
+    keys = ["learner", "tutor", "scene"]
+    if "grid" in runs and (runs["grid"] != str(PAPER_GRID)).any():
+        keys.append("grid")
+    head = ["/".join(keys), "runs", "later NPs", "none", *MECHANISMS]
     out = [head]
-    for (learner, tutor, scene), g in runs.groupby(["learner", "tutor", "scene"], sort=False):
+    for config, g in runs.groupby(keys, sort=False):
         later = g["later_visit_nps"].to_numpy()
         cells = [
-            f"{learner}/{tutor}/{scene}",
+            "/".join(config),
             str(len(g)),
             f"{np.median(later):g} ({later.min()}-{later.max()})",
             f"{int((later == 0).sum())}/{len(g)}",

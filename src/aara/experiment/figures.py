@@ -9,6 +9,10 @@ lability (its ``l_<unit>`` is NaN: the panel says so), its bottom panel shows th
 elements its NPs changed (only those ever active when there are many: a jump of Ashby's
 step-function changes all of them), and the rewards Ashby's systems ignore by design are
 hollow triangles.
+
+A run perceived with a grid other than the paper's 16 x 12 (``aara run --grid``) names
+its elements on its own grid (``g<cell>`` of ``cols * rows`` cells) and says the grid
+and P in the title; the paper's figures it is set beside are the paper's, at P = 390.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import numpy as np
 
 from aara.atomic import atomic_write
 from aara.experiment.records import RunRecord, load_run
-from aara.perception import element_name
+from aara.perception import PAPER_GRID
 
 ENV_COLOURS = {"E1": "#e8f1fb", "E2": "#fdf0e2", "E3": "#eaf6ea"}
 #: A baseline's elements changed by NPs shown one by one up to this many (else those
@@ -139,7 +143,7 @@ def figure5(record: RunRecord | str | Path, path: str | Path | None = None, dpi:
         )
         step = max(1, len(assoc) // 30)
         ticks = list(range(0, len(assoc), step))
-        ax.set_yticks(ticks, [element_name(assoc[i]) for i in ticks], fontsize=7)
+        ax.set_yticks(ticks, [rec.element_name(assoc[i]) for i in ticks], fontsize=7)
     if is_aara:
         ax.set_ylabel(f"associated elements ({len(assoc)})")
     elif len(assoc) < changed:
@@ -152,7 +156,8 @@ def figure5(record: RunRecord | str | Path, path: str | Path | None = None, dpi:
         f"{s.get('steps', len(df))} steps, NPs {s.get('np_total', '?')} "
         f"(+{s.get('np_positive', '?')} / −{s.get('np_negative', '?')}), "
     )
-    where = f"on {rec.config.get('world', '?')} — seed {rec.config.get('seed', '?')}: "
+    grid = "" if rec.grid == PAPER_GRID else f", grid {rec.grid} (P = {rec.n_abstractions})"
+    where = f"on {rec.config.get('world', '?')}{grid} — seed {rec.config.get('seed', '?')}: "
     if is_aara:
         title = (
             f"AARA {where}{nps}"

@@ -59,6 +59,37 @@ def nothing_acted_is_unteachable(model: object) -> bool:
     return bool(getattr(model, "nothing_acted_is_unteachable", False))
 
 
+def check_perception(world: Embodiment, perceive: Perceive, model: Learner) -> None:
+    """Refuse a perception that does not fit the model or the world.
+
+    A perception that says its size (``n_elements``, :class:`aara.perception.Perception`)
+    must give the model's ``n_abstractions``; one that says its grid (``grid``) must have
+    a grid the world can be perceived with, when the world says which
+    (``perception_grids``: the abstract and fast worlds paint the paper's 16 x 12 cells).
+
+    Raises
+    ------
+    ValueError
+        Either does not fit (the message names the sizes or the grids).
+    """
+    n = getattr(perceive, "n_elements", None)
+    if isinstance(n, int) and n != model.n_abstractions:
+        raise ValueError(
+            f"the perception gives {n} abstractions; the model reacts to {model.n_abstractions}"
+        )
+    grids = getattr(world, "perception_grids", None)
+    grid = getattr(perceive, "grid", None)
+    if grids is not None and grid is not None:
+        cols_rows = (getattr(grid, "cols", None), getattr(grid, "rows", None))
+        if cols_rows not in [tuple(g) for g in grids]:
+            name = getattr(getattr(world, "info", None), "name", type(world).__name__)
+            allowed = ", ".join(f"{c}x{r}" for c, r in grids)
+            raise ValueError(
+                f"grid {cols_rows[0]}x{cols_rows[1]}: the world {name} can be perceived only "
+                f"with {allowed} (its eye paints whole cells of that grid)"
+            )
+
+
 class Loop:
     """world → perception → model → world, recorded: one time-step per :meth:`step`.
 
@@ -76,6 +107,7 @@ class Loop:
     def __init__(
         self, world: Embodiment, perceive: Perceive, model: Learner, writer: RunWriter | None = None
     ) -> None:
+        check_perception(world, perceive, model)
         self.world, self.perceive, self.writer = world, perceive, writer
         self._adopt(model)
         self.associated: set[int] = set()
@@ -260,7 +292,7 @@ class Loop:
         row["hand_target"] = scene.hand.target
         row["hand_holding"] = scene.hand.holding or ""
         nz = np.flatnonzero(p)
-        row["p_idx"] = nz.astype(np.uint16).tolist()
+        row["p_idx"] = nz.tolist()  # (a finer grid's P may pass 2**16)
         row["p_val"] = p[nz].tolist()
         return row
 

@@ -72,6 +72,7 @@ import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import combinations_with_replacement
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -79,6 +80,9 @@ from aara.tutor.table import Table, seen_scenes
 from aara.tutor.taskfile import TaskFileError, describe_scene, load_tasks
 from aara.world.abstract import GRASP_CLOSURE, AbstractTabletop
 from aara.world.base import ARM_POSTURES, BALLS, DT, HAND_STATES, Observation, SceneState
+
+if TYPE_CHECKING:
+    from aara.perception import Grid
 
 __all__ = [
     "STAGE_WHERE",
@@ -319,15 +323,18 @@ class StagedScene:
     seen : SceneState
         What the world shows after settling (what the tables classify).
     values : numpy.ndarray
-        The perception, 390 elements.
+        The perception's elements (390 on the paper's grid).
     active : frozenset of int
         The elements ``>= α``.
+    grid : aara.perception.Grid or None
+        The grid it was perceived with (names the elements; None: the paper's).
     """
 
     scene: Scene
     seen: SceneState
     values: np.ndarray
     active: frozenset[int]
+    grid: Grid | None = None
 
     @property
     def held(self) -> bool:
@@ -337,9 +344,9 @@ class StagedScene:
     @property
     def names(self) -> list[str]:
         """The active elements' names (``p1 g68 ...``)."""
-        from aara.perception import element_name
+        from aara.perception import PAPER_GRID, element_name
 
-        return [element_name(i) for i in sorted(self.active)]
+        return [element_name(i, self.grid or PAPER_GRID) for i in sorted(self.active)]
 
 
 def make_world(name: str):
@@ -367,7 +374,7 @@ def stage_all(
             obs = world.advance()
         p = np.asarray(perception(obs), dtype=float)
         active = frozenset(int(i) for i in np.flatnonzero(p >= alpha))
-        out[sc] = StagedScene(sc, world.scene(), p, active)
+        out[sc] = StagedScene(sc, world.scene(), p, active, getattr(perception, "grid", None))
     return out
 
 

@@ -36,11 +36,15 @@ import json
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from aara.tutor.situations import TABLES, Situation, classify
 from aara.world.base import ARM_POSTURES, BALLS, HAND_STATES, SceneState
+
+if TYPE_CHECKING:
+    from aara.perception import Grid
 
 Reaction = tuple[str | None, str | None]  # (arm, hand); None: the tutor does not care
 
@@ -133,6 +137,8 @@ class Staged:
         Elements ``>= α``, 0-based.
     values : tuple of float
         Their values.
+    grid : aara.perception.Grid
+        The grid they were perceived with (names the elements; default the paper's).
     """
 
     recipe: Recipe
@@ -141,6 +147,7 @@ class Staged:
     situation: Situation
     active: tuple[int, ...]
     values: tuple[float, ...]
+    grid: Grid | None = None  # None: the paper's 16 x 12
 
     @property
     def wants(self) -> Reaction:
@@ -155,9 +162,9 @@ class Staged:
 
     @property
     def names(self) -> list[str]:
-        from aara.perception import element_name
+        from aara.perception import PAPER_GRID, element_name
 
-        return [element_name(i) for i in self.active]
+        return [element_name(i, self.grid or PAPER_GRID) for i in self.active]
 
 
 def default_alpha() -> float:
@@ -235,7 +242,9 @@ def survey(
                     p = perception(obs)
                     idx = tuple(int(i) for i in np.flatnonzero(p >= alpha))
                     values = tuple(float(p[i]) for i in idx)
-                    out.append(Staged(r, arm, hand, classify(r.env, scene), idx, values))
+                    sit = classify(r.env, scene)
+                    grid = getattr(perception, "grid", None)
+                    out.append(Staged(r, arm, hand, sit, idx, values, grid))
     finally:
         if own:
             world.close()

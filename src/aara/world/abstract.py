@@ -97,6 +97,11 @@ class AbstractTabletop(Embodiment):
         Height and width of the eye image (multiples of the 12 x 16 grid's cells).
     """
 
+    #: The grids of cells, (cols, rows), this world's eye can be perceived with: it paints
+    #: each ball as whole cells of the paper's 16 x 12 grid (a finer grid would only cut
+    #: the painted cells into pieces; docs/design.md §3).
+    perception_grids: tuple[tuple[int, int], ...] = ((16, 12),)
+
     def __init__(
         self,
         arm_steps: int = 15,

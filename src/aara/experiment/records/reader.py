@@ -9,7 +9,7 @@ import json
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -28,6 +28,9 @@ from aara.experiment.records.folders import (
 from aara.experiment.records.lock import (
     lock_holder,
 )
+
+if TYPE_CHECKING:
+    from aara.perception import Grid
 
 
 @dataclass(frozen=True)
@@ -180,6 +183,20 @@ class RunRecord:
         return int(self.config["n_abstractions"])
 
     @property
+    def grid(self) -> Grid:
+        """The perceptual system's grid (:class:`aara.perception.Grid`): ``config.json``'s
+        ``"grid"``; a record made before the grid was a choice perceived with the paper's
+        16 x 12."""
+        from aara.perception import PAPER_GRID, Grid
+
+        grid = self.config.get("grid")
+        return PAPER_GRID if grid is None else Grid.of(grid)
+
+    def element_name(self, index: int) -> str:
+        """The name of element ``index`` on the run's grid (``g68``, ``b0``, ``p1``)."""
+        return self.grid.element_name(index)
+
+    @property
     def status(self) -> str:
         """The run's status as a reader tells it (see :class:`RunState`)."""
         return self.state.status
@@ -315,11 +332,31 @@ def _read_config(folder: Path) -> dict[str, Any]:
         raise RunRecordError(
             f"{path}: the field 'n_abstractions' must be an integer >= 1, got {_short(n)}"
         )
+    if "grid" in config:
+        _check_grid(path, config["grid"], n)
     if "params" in config and not isinstance(config["params"], dict):
         raise RunRecordError(
             f"{path}: the field 'params' must be an object, got {_short(config['params'])}"
         )
     return config
+
+
+def _check_grid(path: Path, grid: Any, n: int) -> None:
+    """``config.json``'s ``"grid"``: ``[cols, rows]``, whose P is ``n_abstractions``."""
+    from aara.perception import Grid
+
+    try:
+        if not isinstance(grid, list):
+            raise ValueError("not a list")
+        g = Grid.of(grid)
+    except ValueError:
+        raise RunRecordError(
+            f"{path}: the field 'grid' must be [cols, rows], got {_short(grid)}"
+        ) from None
+    if g.n_elements != n:
+        raise RunRecordError(
+            f"{path}: the grid {g} gives {g.n_elements} abstractions, but 'n_abstractions' is {n}"
+        )
 
 
 def _short(v: Any, n: int = 60) -> str:
