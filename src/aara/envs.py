@@ -11,8 +11,10 @@
 
 - **Observation**, a ``Dict``: ``image`` the right eye (240 x 320 x 3, uint8);
   ``joints`` the 7 right-arm encoders (degrees, shoulder pitch ... wrist yaw) and the
-  hand's closure (0 open .. 1 closed), float64; ``abstractions`` the 390 elements of
-  the perceptual system P (:mod:`aara.perception`), float64 in [0, 1].
+  hand's closure (0 open .. 1 closed), float64; ``abstractions`` the elements of the
+  perceptual system P (:mod:`aara.perception`), float64 in [0, 1]: 390 on the paper's
+  grid of 16 x 12 cells per hue, ``6 + 2 * cols * rows`` on another
+  (``gym.make(..., grid=(32, 24))``: 1542).
 - **Action**: ``MultiDiscrete([4, 2])``, one reaction-state per unit in
   ``aara.world.base.UNITS`` order: arm (POS1, POS2, POS5, POS6), hand (open, closed).
   One step is 0.1 s of robot time.
@@ -37,7 +39,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from aara.perception import N_ELEMENTS, Perception, perception_from
+from aara.perception import Grid, Perception, perception_from
 from aara.world.base import BALLS, UNITS, SceneState
 
 ENV_ID = "aara/ICubTabletop-v0"
@@ -63,33 +65,56 @@ class ICubTabletopEnv(gym.Env):
     perception : aara.perception.Perception or None
         The perceptual system (None: the world's own settings if it has them, as a real
         robot's configuration does, else the default one).
+    grid : aara.perception.Grid or (int, int) or None
+        The perceptual system's cells per hue, when ``perception`` is None (None: the
+        paper's 16 x 12); it must divide the eye's frame (a real camera's too).
+
+    Raises
+    ------
+    ValueError
+        A bad ``render_mode``; ``grid`` with ``perception``; a grid that the eye's frame
+        cannot be cut into, or that the world cannot be perceived with (the abstract
+        world's painted 16 x 12 cells).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, render_mode: str | None = None, world=None, perception=None):
+    def __init__(self, render_mode: str | None = None, world=None, perception=None, grid=None):
+        if grid is not None and perception is not None:
+            raise ValueError("grid: give the grid to the perception, or a grid, not both")
+        cells = None if grid is None else Grid.of(grid)  # a bad grid: before a world is built
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']} "
                 f"or None, not {render_mode!r}"
             )
         self.render_mode = render_mode
+        own = world is None
         if world is None:
             from aara.world.mujoco_world import MujocoTabletop
 
             world = MujocoTabletop()
         self.world = world
-        if perception is None:  # a real robot's world says how to see (aara.world.yarp)
-            settings = getattr(world, "perception_settings", None)
-            perception = perception_from(settings()) if settings else Perception()
-        self.perception = perception
-        # a real camera's size (aara.world.yarp), else the simulated eye's
-        h, w = getattr(world, "eye_size", None) or world.layout.eye_size
+        try:
+            if perception is None:  # a real robot's world says how to see (aara.world.yarp)
+                settings = getattr(world, "perception_settings", None)
+                kw = {} if cells is None else {"grid": cells}
+                perception = perception_from({**settings(), **kw}) if settings else Perception(**kw)
+            self.perception = perception
+            # a real camera's size (aara.world.yarp), else the simulated eye's
+            h, w = getattr(world, "eye_size", None) or world.layout.eye_size
+            check = getattr(perception, "check_world", None)
+            if callable(check):  # a grid the eye's frame or the world does not take
+                check(world)
+        except BaseException:
+            if own:
+                world.close()
+            raise
         self.observation_space = spaces.Dict(
             {
                 "image": spaces.Box(0, 255, (h, w, 3), np.uint8),
                 "joints": spaces.Box(_JOINT_LO, _JOINT_HI, dtype=np.float64),
-                "abstractions": spaces.Box(0.0, 1.0, (N_ELEMENTS,), np.float64),
+                "abstractions": spaces.Box(0.0, 1.0, (perception.n_elements,), np.float64),
             }
         )
         self._units = list(UNITS)

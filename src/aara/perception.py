@@ -394,6 +394,32 @@ class Perception:
         """Refuse a frame size the grid cannot cut (:meth:`Grid.check_frame`)."""
         self.grid.check_frame(height, width)
 
+    def check_world(self, world: Any) -> None:
+        """Refuse a world this perception cannot see, when the world says enough: one
+        whose eye can be perceived only with other grids (its ``perception_grids``: the
+        abstract and fast worlds paint whole cells of the paper's 16 x 12), or whose eye's
+        frame (its ``eye_size``, or its layout's) the grid cannot cut.
+
+        Raises
+        ------
+        ValueError
+            Names the grid and why.
+        """
+        grids = getattr(world, "perception_grids", None)
+        if grids is not None and (self.grid.cols, self.grid.rows) not in [tuple(g) for g in grids]:
+            info = getattr(world, "info", None)
+            name = getattr(info, "name", None) or type(world).__name__
+            raise ValueError(
+                f"grid {self.grid}: the world {name} can be perceived only with "
+                + ", ".join(f"{c}x{r}" for c, r in grids)
+                + " (its eye paints whole cells of that grid)"
+            )
+        eye = getattr(world, "eye_size", None) or getattr(
+            getattr(world, "layout", None), "eye_size", None
+        )
+        if eye is not None:
+            self.grid.check_frame(*eye)
+
     def proprioception(self, hand=None, hand_velocity=None) -> np.ndarray:
         """The 6 proprioceptive elements (see the class notes; updates the opening latch)."""
         out = np.zeros(N_PROPRIO)

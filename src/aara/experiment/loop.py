@@ -63,9 +63,10 @@ def check_perception(world: Embodiment, perceive: Perceive, model: Learner) -> N
     """Refuse a perception that does not fit the model or the world.
 
     A perception that says its size (``n_elements``, :class:`aara.perception.Perception`)
-    must give the model's ``n_abstractions``; one that says its grid (``grid``) must have
-    a grid the world can be perceived with, when the world says which
-    (``perception_grids``: the abstract and fast worlds paint the paper's 16 x 12 cells).
+    must give the model's ``n_abstractions``; one that can check the world
+    (:meth:`aara.perception.Perception.check_world`) must have a grid the world can be
+    perceived with (the abstract and fast worlds paint the paper's 16 x 12 cells) and
+    that cuts its eye's frame.
 
     Raises
     ------
@@ -77,17 +78,9 @@ def check_perception(world: Embodiment, perceive: Perceive, model: Learner) -> N
         raise ValueError(
             f"the perception gives {n} abstractions; the model reacts to {model.n_abstractions}"
         )
-    grids = getattr(world, "perception_grids", None)
-    grid = getattr(perceive, "grid", None)
-    if grids is not None and grid is not None:
-        cols_rows = (getattr(grid, "cols", None), getattr(grid, "rows", None))
-        if cols_rows not in [tuple(g) for g in grids]:
-            name = getattr(getattr(world, "info", None), "name", type(world).__name__)
-            allowed = ", ".join(f"{c}x{r}" for c, r in grids)
-            raise ValueError(
-                f"grid {cols_rows[0]}x{cols_rows[1]}: the world {name} can be perceived only "
-                f"with {allowed} (its eye paints whole cells of that grid)"
-            )
+    check = getattr(perceive, "check_world", None)
+    if callable(check):
+        check(world)
 
 
 class Loop:

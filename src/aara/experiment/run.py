@@ -341,11 +341,7 @@ def run_experiment(
     perception = Perception(grid=shared["grid"])
     env = make_world(world, scene, shared["grid"])
     try:
-        eye = getattr(env, "eye_size", None) or getattr(
-            getattr(env, "layout", None), "eye_size", None
-        )
-        if eye is not None:  # the world's own frame (a layout of its own may differ)
-            perception.check_frame(*eye)
+        perception.check_world(env)  # the world's own frame and grids
         model = build_learner(shared["learner"], shared["params"], perception.n_elements, seed)
         config = {
             "seed": seed,
