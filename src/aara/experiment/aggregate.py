@@ -62,6 +62,7 @@ SETTINGS = (
     "learner_params",
     "scene",
     "tutor",
+    "grid",
 )
 
 
