@@ -404,3 +404,28 @@ def test_a_short_mujoco_run_on_32x24_records_reloads_and_resumes(tmp_path):
     assert json.loads((out / "aggregate.json").read_text())["requested"] == [0]
     after = sorted((p.name, p.stat().st_mtime_ns) for p in (out / "seed-0").iterdir())
     assert after == before  # kept, not run again
+
+
+@pytest.mark.parametrize("grid", [(32, 24), (64, 48), (8, 6), (320, 240), (1, 1)])
+def test_whole_cell_sums_equal_the_indicator_products(grid):
+    """A grid that divides the frame is counted by sums over whole cells; the counts are
+    those of the paper grid's indicator matrices, applied to the same grid."""
+    rng = np.random.default_rng(1)
+    img = rng.integers(0, 256, (240, 320, 3), dtype=np.uint8)  # ~a fifth of pixels each hue
+    per = Perception(grid=grid)
+    cols, rows = grid
+    r, c = per.grid.edges(240, 320)
+    R = np.zeros((rows, 240))
+    C = np.zeros((320, cols))
+    for i in range(rows):
+        R[i, r[i] : r[i + 1]] = 1
+    for j in range(cols):
+        C[c[j] : c[j + 1], j] = 1
+    green, blue = per.masks(img)
+    area = (240 // rows) * (320 // cols)
+    g, b = per.visual(img)
+    assert np.array_equal(g, ((R @ green @ C) / area).T.ravel())
+    assert np.array_equal(b, ((R @ blue @ C) / area).T.ravel())
+    assert g.any() and b.any()
+    if area > 1 and per.grid.n_cells > 2:
+        assert len(np.unique(g)) > 2  # fractions, not only empty and full cells

@@ -469,9 +469,16 @@ class Perception:
         """The green and the blue elements of a frame, one per cell (column-major; 192
         each on the paper's grid)."""
         green, blue = self.masks(image)
-        rows, cols, area = self._edges(*green.shape)
-        both = np.stack([green, blue]).astype(np.float32)  # (2, H, W)
-        frac = ((rows @ both) @ cols) / area  # cell counts (exact in float32) / cell area
+        if self.grid == PAPER_GRID:  # any frame: rounded cells, by indicator matrices
+            rows, cols, area = self._edges(*green.shape)
+            both = np.stack([green, blue]).astype(np.float32)  # (2, H, W)
+            frac = ((rows @ both) @ cols) / area  # cell counts (exact in float32) / cell area
+        else:  # a frame the grid divides (checked): sums over whole, equal cells
+            # (not matrix products: BLAS's threads made those 20 times slower at 32 x 24)
+            (h, w), g = green.shape, self.grid
+            ch, cw = h // g.rows, w // g.cols
+            both = np.stack([green, blue]).view(np.uint8).reshape(2, g.rows, ch, g.cols, cw)
+            frac = both.sum(axis=4, dtype=np.int32).sum(axis=2) / (ch * cw)
         # column-major: element = col * rows + row
         return frac[0].T.ravel(), frac[1].T.ravel()
 
