@@ -116,13 +116,13 @@ def write_pictures(
 
     perception = Perception(grid=grid)  # a bad grid: refused before anything is written
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     alpha = default_alpha() if alpha is None else alpha
     own = world is None
     world = MujocoTabletop() if own else world
     written = []
     try:
-        perception.check_frame(*world.layout.eye_size)
+        perception.check_world(world)  # a grid the eye's frame does not take
+        out.mkdir(parents=True, exist_ok=True)
         for posture in ARM_POSTURES:
             world.stage(arm=posture, hand="open", balls=BALLS)
             for _ in range(5):
