@@ -291,10 +291,13 @@ class RunSpec:
 def run_id(learner: str, n_tasks: int, seed: int, settings: Mapping[str, Any]) -> str:
     """A run's id from everything that decides its results (``settings`` and ``seed``).
 
-    A ``"calibration"`` of None (the fast world given no table) is left out, so such a
-    run keeps the id it had before runs recorded one."""
+    A ``"calibration"`` of None (the fast world given no table) and the paper's
+    ``"grid"`` ``[16, 12]`` are left out, so such a run keeps the id it had before runs
+    recorded them."""
     if settings.get("calibration", 0) is None:
         settings = {k: v for k, v in settings.items() if k != "calibration"}
+    if settings.get("grid") == [16, 12]:
+        settings = {k: v for k, v in settings.items() if k != "grid"}
     blob = json.dumps({"seed": seed, "settings": settings}, sort_keys=True, ensure_ascii=True)
     digest = hashlib.sha256(blob.encode()).hexdigest()[:12]
     return f"{learner}-N{n_tasks}-s{seed}-{digest}"
