@@ -299,11 +299,16 @@ def draw_figures(summary: dict[str, Any], out: str | Path) -> list[Path]:
     paths.append(out / "survival.png")
 
     labels = list(curves)
-    fig, axes = plt.subplots(1, len(labels), figsize=(4.2 * len(labels) + 1, 4.0), squeeze=False)
+    n_max = max((len(curves[label]["interference"]) for label in labels), default=1)
+    side = max(4.0, 0.5 * n_max + 1.5)  # a cell of about half an inch: 12 tasks stay legible
+    fig, axes = plt.subplots(
+        1, len(labels), figsize=(side * len(labels) + 1.5, side + 1.2), squeeze=False
+    )
     for ax, label in zip(axes[0], labels, strict=True):
         m = curves[label]["interference"]
         tasks = sorted(m)
         grid = np.full((len(tasks), len(tasks)), np.nan)
+        small = len(tasks) > 6  # many tasks: the fraction only, the counts are in scaling.json
         for a, i in enumerate(tasks):
             for b, j in enumerate(tasks):
                 cell = m[i].get(j)
@@ -312,19 +317,21 @@ def draw_figures(summary: dict[str, Any], out: str | Path) -> list[Path]:
                     ax.text(
                         b,
                         a,
-                        f"{cell['p']:.2f}\nn={cell['n']}",
+                        f"{cell['p']:.2f}" if small else f"{cell['p']:.2f}\nn={cell['n']}",
                         ha="center",
                         va="center",
-                        fontsize=7,
+                        fontsize=6 if small else 7,
                         color="white" if cell["p"] > 0.6 else "black",
                     )
         im = ax.imshow(grid, vmin=0, vmax=1, cmap="Reds")
-        ax.set_xticks(range(len(tasks)), tasks, fontsize=8)
-        ax.set_yticks(range(len(tasks)), tasks, fontsize=8)
+        ax.set_xticks(range(len(tasks)), tasks, fontsize=7, rotation=60, ha="right")
+        ax.set_yticks(range(len(tasks)), tasks, fontsize=7)
         ax.set_xlabel("j: the task just learned")
-        ax.set_ylabel("i: the earlier task")
+        if ax is axes[0][0]:
+            ax.set_ylabel("i: the earlier task")
         ax.set_title(label, fontsize=9)
-    fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8, label="P(learning j undid i)")
+    fig.tight_layout(rect=(0, 0, 0.92, 0.95))
+    fig.colorbar(im, ax=axes[0].tolist(), shrink=0.6, label="P(learning j undid i)")
     fig.suptitle("Interference: how often learning j undid i", fontsize=10)
     _save(fig, out / "interference.png")
     paths.append(out / "interference.png")
