@@ -245,3 +245,29 @@ def test_e2_e3_tables() -> None:
     assert s.done and s.setup[0].kind == "remove"
     with pytest.raises(ValueError, match="unknown environment"):
         classify("E9", scene(0))
+
+
+def test_a_ball_knocked_away_after_a_trial_ended_does_not_stall_the_tutor() -> None:
+    """wait-for-green ended (green on the ramp, blue at POS1), then blue was knocked away
+    before the tutor took green off: "off the task", where the tutor lays nothing out.
+    After ``stuck`` the tutor lays out the start again (before, it waited for ever: seen
+    in a family sweep, a run stalled until its cap on time-steps)."""
+    from aara.tutor.taskfile import load_tasks
+
+    timing = TutorTiming(stuck=3.0)
+    tutor = ScriptedTutor(timing, tables=load_tasks(["wait-for-green"]))
+    tutor.begin_visit("wait-for-green", scene(0, green="out", blue="POS1"))
+    events, actions, blue, ended = [], [], "POS1", None
+    for t in range(1, 200):
+        fb = tutor.watch(scene(t, green="POS3", blue=blue, arm="POS2"))
+        events += fb.events
+        actions += fb.actions
+        if ended is None and any(e["kind"] == "trial_end" for e in fb.events):
+            blue, ended = "elsewhere", t  # knocked away before the tutor acted
+        elif fb.actions:
+            break
+    assert fb.situation == "wait-for-green: off the task"
+    ends = [e for e in events if e["kind"] == "trial_end"]
+    assert len(ends) == 1 and ends[0]["outcome"] == "done"
+    assert t - ended >= timing.steps(timing.stuck)  # not before the tutor's patience ran out
+    assert {(a.kind, a.ball, a.where) for a in actions} >= {("put", "blue", "POS1")}

@@ -28,8 +28,10 @@ Timing rules (robot time; :class:`TutorTiming`):
 Trials: each environment's trial runs from its start layout to its goal (the ball at rest
 at POS3/POS4); the tutor then lays out the next trial. A trial with no progress for
 ``stuck`` (a dropped ball at rest, a stuck arm) is reset and recorded as such; it is not
-an NP-free trial. A unit whose NPs cannot act (the loop reports ``unteachable``) gets no
-more NPs in that situation.
+an NP-free trial. A trial that ended, but whose scene then left it for one with nothing
+for the tutor to lay out (a ball knocked away before the next trial's layout), gets the
+start layout after ``stuck`` too: without it the tutor waited for ever. A unit whose
+NPs cannot act (the loop reports ``unteachable``) gets no more NPs in that situation.
 """
 
 from __future__ import annotations
@@ -143,6 +145,7 @@ class ScriptedTutor(Tutor):
         self.tables: Mapping[str, Table] = MappingProxyType(dict(tables))
         self.env: str | None = None
         self._t = 0
+        self._ended_at = 0  # when the last trial ended
         self._visited: set[str] = set()
 
     # ------------------------------------------------------------------ visits
@@ -323,6 +326,11 @@ class ScriptedTutor(Tutor):
                 fb.actions.extend(sit.setup)
                 self._new_trial()
                 return True
+            if at_rest and self._t - self._ended_at >= tm.steps(tm.stuck):
+                assert self.env is not None  # nothing to set up here: lay out the start
+                fb.actions.extend(layout_actions(scene, self._start_layout(self.env)))
+                self._new_trial()
+                return True
         elif sit.phase < 0 and at_rest and since >= tm.steps(tm.act_delay):
             self._reset_trial(fb, scene, "off the task: " + sit.name)
             return True
@@ -406,7 +414,7 @@ class ScriptedTutor(Tutor):
         )
 
     def _end_trial(self, outcome: str, why: str = "") -> dict[str, Any]:
-        self._trial_ended = True
+        self._trial_ended, self._ended_at = True, self._t
         npos, nneg = self._trial_np["np_positive"], self._trial_np["np_negative"]
         return {
             "kind": "trial_end",
