@@ -291,8 +291,13 @@ def _build_kwargs(args: argparse.Namespace) -> dict:
 
 
 def _calibration_of(args: argparse.Namespace) -> str | None:
-    if args.calibration is not None and args.world != "fast":
-        raise UsageError("argument --calibration: is the fast world's; only with --world fast")
+    """``--calibration`` checked against ``--world`` (aara.experiment.run.check_calibration)."""
+    from aara.experiment.run import check_calibration
+
+    try:
+        check_calibration(args.world, args.calibration)
+    except ValueError as exc:
+        raise UsageError(f"argument --calibration: {exc}; only with --world fast") from None
     return args.calibration
 
 
