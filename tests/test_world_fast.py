@@ -253,7 +253,7 @@ def test_a_name_that_is_no_table_nor_file_is_refused(tmp_path: Path, monkeypatch
     monkeypatch.chdir(tmp_path)
     for bad in ("familly", "", str(tmp_path / "none.npz")):
         with pytest.raises(CalibrationError, match=r"\(default, family\)"):
-            FastTabletop(bad or " ")
+            FastTabletop(bad)
         with pytest.raises(CalibrationError, match="default, family"):
             resolve_calibration(bad)
     assert isinstance(CalibrationError("x"), ValueError)
@@ -351,3 +351,29 @@ def test_aara_run_resume_refuses_another_table(tmp_path: Path, capsys) -> None:
     assert main(["demo", "--world", "fast", "--calibration", "nope", "--out", out + "x"]) == 2
     assert "default, family" in capsys.readouterr().err
     assert not Path(out + "x").exists()
+
+
+def test_aara_compare_takes_a_table_records_it_and_resumes_only_with_it(
+    tmp_path: Path, capsys
+) -> None:
+    import json
+
+    from aara.cli import main
+    from aara.world.calibration import file_digest, table_path
+
+    out = tmp_path / "c"
+    base = ["compare", "--world", "fast", "--learners", "aara", "--seeds", "0", "--jobs", "1"]
+    base += ["--protocol", "E1", "--max-trials", "2", "--out", str(out)]
+    assert main([*base, "--calibration", "family"]) in (0, 1)
+    config = json.loads((out / "aara" / "seed0" / "config.json").read_text())
+    assert config["calibration"] == {"table": "family", "sha256": file_digest(table_path("family"))}
+    capsys.readouterr()
+    assert main([*base, "--resume"]) == 2  # the run was made with another table
+    assert "calibration" in capsys.readouterr().err
+    assert main([*base, "--calibration", "family", "--resume"]) in (0, 1)
+    assert "finished before, kept" in capsys.readouterr().out
+    bad = tmp_path / "bad"
+    argv = ["compare", "--world", "abstract", "--calibration", "family", "--out", str(bad)]
+    assert main(argv) == 2
+    assert "only with --world fast" in capsys.readouterr().err
+    assert not bad.exists()

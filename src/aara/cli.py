@@ -198,6 +198,11 @@ def _paper_args(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="safety cap on the run's time-steps (default 60000)",
     )
+    _calibration_option(p)
+
+
+def _calibration_option(p: argparse.ArgumentParser) -> None:
+    """``--calibration`` of demo, run and compare."""
     p.add_argument(
         "--calibration",
         type=_calibration_arg,
@@ -500,6 +505,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     scenes = _scenes_of(args)
     run_kwargs = {"world": args.world, "protocol": protocol, "max_steps": max_steps_for(protocol)}
     run_kwargs["grid"] = _grid_of(args)
+    run_kwargs["calibration"] = _calibration_of(args)
     configs = configurations(learners, tutors, scenes)
     shared = shared_settings(configs, axes_of(configs), **run_kwargs)
     try:  # refuse before anything is touched
@@ -521,6 +527,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             tutors=tutors,
             scenes=scenes,
             grid=run_kwargs["grid"],
+            calibration=run_kwargs["calibration"],
         )
     except (RunFolderError, OSError) as exc:
         return _error(exc)
@@ -806,6 +813,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="tutor presets to compare, comma-separated, each once: every learner is "
         "taught by each (default: --tutor's alone)",
     )
+    _calibration_option(p)
     _scene_arg(p)
     p.add_argument(
         "--scenes",

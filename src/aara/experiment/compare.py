@@ -397,6 +397,7 @@ def compare(
     tutors: Sequence[str] | None = None,
     scenes: Sequence[str] | None = None,
     grid: Any = (16, 12),
+    calibration: str | Path | None = None,
 ) -> dict[str, Any]:
     """Teach every learner with every seed (the paper's protocol by default); write
     ``compare.parquet``, ``compare.json`` and ``compare.png``; return ``compare.json``'s
@@ -409,7 +410,7 @@ def compare(
     learners : list of str
         Names of :data:`aara.learners.registry.NAMES`.
     seeds : list of int
-    world : {"mujoco", "abstract"}
+    world : {"mujoco", "fast", "abstract"}
     protocol : Protocol, optional
         Default :meth:`Protocol.paper`.
     jobs : int
@@ -437,12 +438,16 @@ def compare(
     grid : aara.perception.Grid, (int, int) or str
         The perceptual system's cells per hue, every run's (default the paper's 16 x 12;
         another on the MuJoCo world only: :func:`aara.experiment.run.check_grid`).
+    calibration : str or Path, optional
+        The fast world's table, every run's (a name of
+        :data:`aara.world.calibration.CALIBRATIONS` or a table file; recorded in each
+        run's config, so ``resume`` keeps only runs made with it). None: the world's own.
 
     Raises
     ------
     ValueError
         Bad learners, tutor presets, scenes (a scene but ``"default"`` off the MuJoCo
-        world), seeds, world or ``jobs``.
+        world), seeds, world or ``jobs``; a ``calibration`` off the fast world.
     aara.experiment.records.RunFolderError
         ``out`` cannot take the comparison (see :func:`plan_compare`); checked before
         anything is touched.
@@ -466,7 +471,13 @@ def compare(
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     protocol = protocol or Protocol.paper()
     max_steps = max_steps_for(protocol)
-    run_kwargs = {"world": world, "protocol": protocol, "max_steps": max_steps, "grid": grid}
+    run_kwargs = {
+        "world": world,
+        "protocol": protocol,
+        "max_steps": max_steps,
+        "grid": grid,
+        "calibration": calibration,
+    }
     configs = configurations(learners, tutors, scenes)
     axes = axes_of(configs)
     by_label = {c.label(axes): c for c in configs}

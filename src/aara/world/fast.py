@@ -217,7 +217,8 @@ class FastTabletop(AbstractTabletop):
     def __init__(self, calibration: Calibration | str | Path | None = None) -> None:
         if calibration is None or isinstance(calibration, (str, Path)):
             env = os.environ.get(CALIBRATION_ENV)
-            path = resolve_calibration(calibration or env or "default")
+            given = calibration if calibration is not None else (env or "default")
+            path = resolve_calibration(given)  # refuses "" (it fell back to the default)
             try:
                 digest = file_digest(path)
             except OSError:
