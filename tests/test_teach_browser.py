@@ -96,6 +96,17 @@ def test_teach_in_the_browser(tmp_path: Path) -> None:
         page.click("#saved li")
         assert page.input_value("#model-name") == "mine.npz"
 
+        # nothing sticks out of its panel (the ball buttons, the learner's list)
+        spill = page.evaluate(
+            """() => [...document.querySelectorAll('section.panel')].flatMap(panel => {
+                const right = panel.getBoundingClientRect().right + 1;
+                return [...panel.querySelectorAll('button, select, input, label')]
+                    .filter(el => el.getBoundingClientRect().right > right)
+                    .map(el => el.id || el.textContent.trim());
+            })"""
+        )
+        assert not spill, f"out of their panel: {spill}"
+
         shot = tmp_path / "teach.png"
         page.screenshot(path=str(shot), full_page=True)
         assert shot.stat().st_size > 50_000
