@@ -57,6 +57,20 @@ from aara.perception import PAPER_GRID, Grid
 
 #: The learners that are AARA (the others have no α, λ, μ).
 AARA_LEARNERS = ("aara", "aara-multiplicative")
+#: The fields of an NP event that the explanation and the mechanism table carry over.
+NP_FIELDS = (
+    "t",
+    "visit",
+    "trial",
+    "situation",
+    "unit",
+    "n",
+    "reason",
+    "state",
+    "appropriate",
+    "margin_before",
+    "margin_after",
+)
 
 #: The mechanisms of later-visit NPs (see the module docstring), key -> what it is.
 MECHANISMS: dict[str, str] = {
@@ -126,22 +140,7 @@ def later_visit_nps(
                 punished[key] = (mech, label)
         out.append(
             {
-                **{
-                    k: e.get(k)
-                    for k in (
-                        "t",
-                        "visit",
-                        "trial",
-                        "situation",
-                        "unit",
-                        "n",
-                        "reason",
-                        "state",
-                        "appropriate",
-                        "margin_before",
-                        "margin_after",
-                    )
-                },
+                **{k: e.get(k) for k in NP_FIELDS},
                 "env": env,
                 "occurrence": occ,
                 "mechanism": mech,
@@ -250,25 +249,7 @@ def explain(record: RunRecord | str | Path) -> dict[str, Any]:
             ]
             r.nps_by_trial[u] = [per_trial.get(k, 0) for k in seen]
 
-    np_rows = [
-        {
-            key: e.get(key)
-            for key in (
-                "t",
-                "visit",
-                "trial",
-                "situation",
-                "unit",
-                "n",
-                "reason",
-                "state",
-                "appropriate",
-                "margin_before",
-                "margin_after",
-            )
-        }
-        for e in nps
-    ]
+    np_rows = [{key: e.get(key) for key in NP_FIELDS} for e in nps]
 
     destructive = _undoing(nps) if is_aara else []
     constructive = _constructive(df, p, alpha, nps, units) if alpha is not None else []
