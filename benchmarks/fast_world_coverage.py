@@ -10,7 +10,8 @@ all) and prints ``FastTabletop.coverage()`` of its world: how many of the eye's 
 hand's look-ups found their state in the table (exact), took the nearest known one
 (fallback) or found no state with that ball place (missing: the ball is not drawn), and
 the keys that fell back or were missing most often. ``--calibration`` is the table to use
-(default ``AARA_FAST_CALIBRATION`` or the shipped one). See ``docs/fast-world.md``, "The
+(a shipped table's name, ``default`` or ``family``, or a table file; default: the
+default table). See ``docs/fast-world.md``, "The
 family on the fast world".
 """
 
@@ -18,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 from pathlib import Path
@@ -27,7 +27,6 @@ from typing import Any
 import aara.experiment.run as run_module
 from aara.experiment.protocol import Protocol
 from aara.tutor.taskfile import load_tasks
-from aara.world.fast import CALIBRATION_ENV
 
 
 def coverage_run(
@@ -36,8 +35,10 @@ def coverage_run(
     tasks: str = "family",
     seed: int = 0,
     max_trials: int = 25,
+    calibration: str | Path | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """One fast-world run of ``protocol`` over ``tasks``; returns its summary and its
+    """One fast-world run of ``protocol`` over ``tasks`` with the table ``calibration``
+    (as ``run_experiment``'s); returns its summary and its
     world's coverage, the fallen-back keys split into ``fallback_keys`` and
     ``missing_keys`` (key → look-ups)."""
     if max_trials < 1:
@@ -57,7 +58,13 @@ def coverage_run(
     run_module.make_world = keep
     try:
         summary = run_module.run_experiment(
-            out, seed=seed, world="fast", protocol=proto, overwrite=True, figure=False
+            out,
+            seed=seed,
+            world="fast",
+            protocol=proto,
+            overwrite=True,
+            figure=False,
+            calibration=calibration,
         )
     finally:
         run_module.make_world = original
@@ -80,17 +87,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-trials", type=int, default=25)
     ap.add_argument("--out", default=None, help="run folder (default a temporary one)")
-    ap.add_argument("--calibration", default=None, help="table file (.npz)")
+    ap.add_argument(
+        "--calibration", default=None, help="a shipped table's name or a table file (.npz)"
+    )
     ap.add_argument("--top", type=int, default=15, help="keys listed of each kind")
     ap.add_argument("--json", action="store_true", help="print the coverage as JSON")
     args = ap.parse_args(argv)
     if args.calibration is not None:
-        if not Path(args.calibration).is_file():
-            ap.error(f"argument --calibration: no such file {args.calibration!r}")
-        os.environ[CALIBRATION_ENV] = args.calibration
+        from aara.world.calibration import CalibrationError, resolve_calibration
+
+        try:
+            resolve_calibration(args.calibration)
+        except CalibrationError as exc:
+            ap.error(f"argument --calibration: {exc}")
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="fast-coverage-"))
     try:
-        summary, cov = coverage_run(out, args.protocol, args.tasks, args.seed, args.max_trials)
+        summary, cov = coverage_run(
+            out, args.protocol, args.tasks, args.seed, args.max_trials, args.calibration
+        )
     except ValueError as exc:
         ap.error(str(exc))
     (out / "coverage.json").write_text(json.dumps(cov, indent=1) + "\n")
