@@ -538,7 +538,13 @@ def test_a_study_without_calibration_keeps_its_run_ids():
 
 
 def test_the_slurm_cluster_of_the_docs_builds_its_job_script():
-    jobqueue = pytest.importorskip("dask_jobqueue")
+    import signal
+
+    handler = signal.getsignal(signal.SIGINT)
+    try:
+        jobqueue = pytest.importorskip("dask_jobqueue")
+    finally:  # its import makes SIGINT exit the process: keep the other tests' Ctrl-C
+        signal.signal(signal.SIGINT, handler)
     cluster = jobqueue.SLURMCluster(
         cores=1,
         processes=1,
