@@ -10,9 +10,8 @@ all) and prints ``FastTabletop.coverage()`` of its world: how many of the eye's 
 hand's look-ups found their state in the table (exact), took the nearest known one
 (fallback) or found no state with that ball place (missing: the ball is not drawn), and
 the keys that fell back or were missing most often. ``--calibration`` is the table to use
-(a shipped table's name, ``default`` or ``family``, or a table file; default: the
-default table). See ``docs/fast-world.md``, "The
-family on the fast world".
+(a shipped table's name, ``default`` or ``family``, or a table file; default: the default
+table). See ``docs/fast-world.md``, "The family on the fast world".
 """
 
 from __future__ import annotations
@@ -38,9 +37,8 @@ def coverage_run(
     calibration: str | Path | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """One fast-world run of ``protocol`` over ``tasks`` with the table ``calibration``
-    (as ``run_experiment``'s); returns its summary and its
-    world's coverage, the fallen-back keys split into ``fallback_keys`` and
-    ``missing_keys`` (key → look-ups)."""
+    (as ``run_experiment``'s); returns its summary and its world's coverage, the
+    fallen-back keys split into ``fallback_keys`` and ``missing_keys`` (key → look-ups)."""
     if max_trials < 1:
         raise ValueError(f"max_trials must be >= 1, got {max_trials}")
     table = tuple(load_tasks(tasks).values())
